@@ -1,0 +1,31 @@
+# upfc-hil: every target bootstraps .venv from pyproject.toml when it is missing or stale.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+# Compiled numba kernels are cached inside the checkout (git-ignored) and survive between runs.
+export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
+
+.PHONY: venv test lint demo bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[dev]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+test: lint
+	$(BIN)/python -m pytest
+
+demo: $(STAMP)
+	$(BIN)/upfc-hil siso --duration 60 --seed 1 --out runs/demo
+
+bench: $(STAMP)
+	$(BIN)/upfc-hil bench --out runs/bench/controller.json
+
+clean:
+	rm -rf $(VENV) .numba_cache runs .pytest_cache

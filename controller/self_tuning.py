@@ -1,0 +1,359 @@
+"""The add-on self-tuning controller: CRLS identifier + self-optimising pole shift, one sample.
+
+``st_step`` is the whole per-sample algorithm of SPEC-ST section 3 as one numba kernel over
+preallocated arrays (no allocation, GIL released); ``SelfTuningController`` owns those arrays,
+validates its inputs and is what every process and study calls. It knows nothing of sockets
+or clocks.
+"""
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+from numba import njit
+
+from controller.identifier import (
+    BETA_MODES,
+    UPDATE_CONSTRAINED,
+    UPDATE_RESET,
+    crls_update,
+    fill_regressor,
+    next_forgetting_factor,
+    push_history,
+)
+from controller.pole_shift import TIE_BREAKS, pole_shift_control
+
+ORDER_MAX = 10
+"""Largest na and nb accepted: beyond it M (na + nb - 1 square) gets badly conditioned."""
+
+STATUS_WARMUP = 0
+"""Identifier warm-up (t < t_on): u is the PRBS dither alone."""
+STATUS_ACTIVE = 1
+"""Pole-shift law designed and alpha optimised this sample."""
+STATUS_SINGULAR = 2
+"""M singular or ill-conditioned: previous gains held, dither added."""
+STATUS_REJECTED = 3
+"""Non-finite input: the sample was dropped and the last output held."""
+STATUS_NAMES = ("warmup", "active", "singular", "rejected")
+
+# float parameters
+P_UMIN, P_UMAX, P_P0, P_RHO_INIT, P_RHO0, P_RHO_INF, P_BETA0, P_N1_FLOOR = range(8)
+P_TRACE_MAX, P_ALPHA_MIN, P_ALPHA_MAX, P_STAB_MARGIN, P_COND_MAX, P_DITHER_AMP = range(8, 14)
+N_PAR = 14
+# integer parameters
+I_NA, I_NB, I_CONSTRAINED, I_BETA_MODE, I_CONSTRAIN_AFTER, I_T_ON, I_TIE_BREAK = range(7)
+N_IPAR = 7
+# float scalars of the state
+S_RHO, S_ALPHA, S_U, S_LAMBDA, S_LO, S_HI, S_EPS, S_BETA, S_Y_PRED, S_HAS_GAINS = range(10)
+N_SC = 10
+# integer counters of the state
+C_SAMPLES, C_REJECTED, C_CONSTRAINED, C_RESETS, C_SINGULAR, C_INFEASIBLE = range(6)
+C_STATUS, C_PRBS = 6, 7
+N_CNT = 8
+COUNTER_NAMES = ("samples", "rejected", "constrained", "covariance_resets", "singular",
+                 "infeasible")
+
+_PRBS_SEED = 0xACE1
+
+
+@njit(cache=True, nogil=True)
+def _prbs(cnt, amplitude):
+    """+-amplitude from a 16-bit maximal-length LFSR (x^16 + x^14 + x^13 + x^11 + 1)."""
+    lfsr = cnt[C_PRBS]
+    bit = (lfsr ^ (lfsr >> 2) ^ (lfsr >> 3) ^ (lfsr >> 5)) & 1
+    lfsr = (lfsr >> 1) | (bit << 15)
+    cnt[C_PRBS] = lfsr
+    return amplitude if lfsr & 1 else -amplitude
+
+
+@njit(cache=True, nogil=True)
+def st_step(
+    theta: np.ndarray, P: np.ndarray, past: np.ndarray, sc: np.ndarray, cnt: np.ndarray,
+    par: np.ndarray, ipar: np.ndarray, work: np.ndarray, mwork: np.ndarray, pwork: np.ndarray,
+    zwork: np.ndarray, y: float, y_ref: float, u_applied: float, has_applied: bool,
+) -> float:
+    """One sample of the self-tuning controller ("error" routing, SPEC-ST section 6).
+
+    Identifies from y and the plant input, feeds back e = y - y_ref and minimises the
+    prediction error against y_ref. ``u_applied`` (when ``has_applied``) is the input that
+    reached the plant since the previous call; otherwise the previous output is assumed.
+    Returns u(t) in [u_min, u_max]. A non-finite sample leaves the state untouched.
+    """
+    if not (np.isfinite(y) and np.isfinite(y_ref) and (np.isfinite(u_applied) or not has_applied)):
+        cnt[C_REJECTED] += 1
+        cnt[C_STATUS] = STATUS_REJECTED
+        return sc[S_U]
+    na = ipar[I_NA]
+    nb = ipar[I_NB]
+    n = na + nb
+    m = n - 1
+    nf = nb - 1
+    ng = na - 1
+    y_past = past[:na]
+    u_past = past[na:n]
+    e_past = past[n : n + ng]
+    uc_past = past[n + ng : n + ng + nf]
+    omega = past[n + ng + nf : n + ng + nf + m]
+    phi = work[:n]
+    crls_work = work[n : 4 * n]
+    X = work[4 * n : 4 * n + m]
+    design_work = work[4 * n + m :]
+
+    push_history(u_past, u_applied if has_applied else sc[S_U])
+    t = cnt[C_SAMPLES]
+    if t == 0:
+        rho = par[P_RHO_INIT]
+    else:
+        rho = next_forgetting_factor(sc[S_RHO], par[P_RHO0], par[P_RHO_INF])
+    sc[S_RHO] = rho
+    fill_regressor(phi, y_past, u_past)
+    constrain = ipar[I_CONSTRAINED] == 1 and t >= ipar[I_CONSTRAIN_AFTER]
+    eps, beta, outcome = crls_update(
+        theta, P, phi, y, rho, constrain, par[P_BETA0], ipar[I_BETA_MODE], par[P_N1_FLOOR],
+        par[P_P0], par[P_TRACE_MAX], crls_work,
+    )
+    sc[S_EPS] = eps
+    sc[S_BETA] = beta
+    if outcome == UPDATE_CONSTRAINED:
+        cnt[C_CONSTRAINED] += 1
+    elif outcome == UPDATE_RESET:
+        cnt[C_RESETS] += 1
+
+    e = y - y_ref
+    for i in range(nf):
+        X[i] = -uc_past[i]
+    X[nf] = -e
+    for i in range(ng):
+        X[nf + 1 + i] = -e_past[i]
+    a = theta[:na]
+    b = theta[na:]
+    # the part of y_hat(t+1) that u(t) does not move, from the identifier's own regressor
+    c = -a[0] * y
+    for i in range(1, na):
+        c -= a[i] * y_past[i - 1]
+    for i in range(1, nb):
+        c += b[i] * u_past[i - 1]
+
+    alpha = sc[S_ALPHA]
+    if t < ipar[I_T_ON]:
+        status = STATUS_WARMUP
+        u = _prbs(cnt, par[P_DITHER_AMP])
+        alpha = 1.0
+    else:
+        designed, alpha, u, lam, lo, hi, feasible = pole_shift_control(
+            a, b, X, c, y_ref, par[P_UMIN], par[P_UMAX], par[P_ALPHA_MIN], par[P_ALPHA_MAX],
+            par[P_STAB_MARGIN], par[P_COND_MAX], ipar[I_TIE_BREAK], sc[S_ALPHA], omega, mwork,
+            pwork, zwork, design_work,
+        )
+        if designed:
+            status = STATUS_ACTIVE
+            sc[S_LAMBDA] = lam
+            sc[S_LO] = lo
+            sc[S_HI] = hi
+            sc[S_HAS_GAINS] = 1.0
+            if not feasible:
+                cnt[C_INFEASIBLE] += 1
+        else:
+            status = STATUS_SINGULAR
+            cnt[C_SINGULAR] += 1
+            u = 0.0
+            if sc[S_HAS_GAINS] == 1.0:
+                for i in range(m):
+                    u += X[i] * omega[i]
+            u += _prbs(cnt, par[P_DITHER_AMP])
+    if not np.isfinite(u):
+        u = 0.0
+    u = min(max(u, par[P_UMIN]), par[P_UMAX])
+    sc[S_Y_PRED] = c + b[0] * u
+    push_history(uc_past, u)
+    push_history(e_past, e)
+    push_history(y_past, y)
+    sc[S_U] = u
+    sc[S_ALPHA] = alpha
+    cnt[C_SAMPLES] = t + 1
+    cnt[C_STATUS] = status
+    return u
+
+
+def _require(condition: bool, message: str) -> None:
+    if not condition:
+        raise ValueError(message)
+
+
+def _finite(value: float) -> bool:
+    return isinstance(value, int | float) and math.isfinite(value)
+
+
+@dataclass(frozen=True)
+class STConfig:
+    """Parameters of the self-tuning controller; defaults from SPEC-ST section 9."""
+
+    na: int = 3
+    nb: int = 3
+    u_min: float = -1.0
+    u_max: float = 1.0
+    theta0: tuple[float, ...] | None = None
+    p0: float = 1e6
+    rho_init: float = 0.95
+    rho0: float = 0.99
+    rho_inf: float = 1.0
+    constrained: bool = True
+    beta0: float = 0.5
+    beta_mode: str = "capped"
+    n1_floor: float = 1e-12
+    constrain_after: int = 12
+    trace_max: float | None = None
+    alpha_min: float = 0.5
+    alpha_max: float = 1.0
+    stab_margin: float = 1e-3
+    cond_max: float = 1e10
+    tie_break: str = "max"
+    t_on: int = 8
+    dither_amp: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("na", "nb"):
+            value = getattr(self, name)
+            _require(isinstance(value, int) and not isinstance(value, bool)
+                     and 1 <= value <= ORDER_MAX,
+                     f"{name} must be an integer in [1, {ORDER_MAX}], got {value!r}")
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.type in (float, "float"):
+                _require(_finite(value), f"{f.name} must be a finite number, got {value!r}")
+        _require(self.u_min < self.u_max,
+                 f"u_min must be below u_max, got [{self.u_min}, {self.u_max}]")
+        _require(0.0 < self.beta0 < 1.0, f"beta0 must lie in (0, 1), got {self.beta0}")
+        _require(0.0 < self.rho0 < 1.0, f"rho0 must lie in (0, 1), got {self.rho0}")
+        _require(0.0 < self.rho_init <= 1.0, f"rho_init must lie in (0, 1], got {self.rho_init}")
+        _require(0.0 < self.rho_inf <= 1.0, f"rho_inf must lie in (0, 1], got {self.rho_inf}")
+        _require(self.p0 > 0.0, f"p0 must be positive, got {self.p0}")
+        _require(self.n1_floor > 0.0, f"n1_floor must be positive, got {self.n1_floor}")
+        _require(-1.0 <= self.alpha_min < self.alpha_max <= 1.0,
+                 f"need -1 <= alpha_min < alpha_max <= 1, got [{self.alpha_min}, "
+                 f"{self.alpha_max}]")
+        _require(0.0 <= self.stab_margin < 1.0,
+                 f"stab_margin must lie in [0, 1), got {self.stab_margin}")
+        _require(self.cond_max > 1.0, f"cond_max must exceed 1, got {self.cond_max}")
+        _require(self.dither_amp >= 0.0, f"dither_amp must be >= 0, got {self.dither_amp}")
+        _require(self.beta_mode in BETA_MODES,
+                 f"beta_mode must be one of {sorted(BETA_MODES)}, got {self.beta_mode!r}")
+        _require(self.tie_break in TIE_BREAKS,
+                 f"tie_break must be one of {sorted(TIE_BREAKS)}, got {self.tie_break!r}")
+        for name in ("constrain_after", "t_on"):
+            value = getattr(self, name)
+            _require(isinstance(value, int) and not isinstance(value, bool) and value >= 0,
+                     f"{name} must be a non-negative integer, got {value!r}")
+        _require(isinstance(self.constrained, bool), "constrained must be True or False")
+        if self.trace_max is not None:
+            _require(_finite(self.trace_max) and self.trace_max > 0.0,
+                     f"trace_max must be None or a positive number, got {self.trace_max!r}")
+        if self.theta0 is not None:
+            theta0 = np.asarray(self.theta0, dtype=np.float64)
+            _require(theta0.shape == (self.na + self.nb,) and bool(np.all(np.isfinite(theta0))),
+                     f"theta0 must hold {self.na + self.nb} finite numbers")
+
+
+class SelfTuningController:
+    """CRLS identifier + pole-shift law behind one ``step(y, y_ref) -> u`` call.
+
+    Keyword parameters and their defaults are those of SPEC-ST section 9 (see ``STConfig``).
+    """
+
+    def __init__(self, na: int = 3, nb: int = 3, u_min: float = -1.0, u_max: float = 1.0,
+                 **params: object) -> None:
+        self.config = STConfig(na=na, nb=nb, u_min=u_min, u_max=u_max, **params)
+        cfg = self.config
+        n = na + nb
+        m = n - 1
+        self._theta = np.zeros(n)
+        self._P = np.zeros((n, n))
+        self._past = np.zeros(n + (na - 1) + (nb - 1) + m)
+        self._sc = np.zeros(N_SC)
+        self._cnt = np.zeros(N_CNT, dtype=np.int64)
+        self._par = np.zeros(N_PAR)
+        self._par[[P_UMIN, P_UMAX, P_P0, P_RHO_INIT, P_RHO0, P_RHO_INF, P_BETA0]] = [
+            cfg.u_min, cfg.u_max, cfg.p0, cfg.rho_init, cfg.rho0, cfg.rho_inf, cfg.beta0]
+        self._par[[P_N1_FLOOR, P_TRACE_MAX, P_ALPHA_MIN, P_ALPHA_MAX, P_STAB_MARGIN]] = [
+            cfg.n1_floor, np.inf if cfg.trace_max is None else cfg.trace_max,
+            cfg.alpha_min, cfg.alpha_max, cfg.stab_margin]
+        self._par[[P_COND_MAX, P_DITHER_AMP]] = [cfg.cond_max, cfg.dither_amp]
+        self._ipar = np.array(
+            [na, nb, int(cfg.constrained), BETA_MODES[cfg.beta_mode], cfg.constrain_after,
+             cfg.t_on, TIE_BREAKS[cfg.tie_break]], dtype=np.int64)
+        self._work = np.zeros(4 * n + 2 * m + 3 * na + 2)
+        self._mwork = np.zeros((m, 4 * m))
+        self._pwork = np.zeros((na + 2, na))
+        self._zwork = np.zeros(na, dtype=np.complex128)
+        self._arrays = (self._theta, self._P, self._past, self._sc, self._cnt, self._par,
+                        self._ipar, self._work, self._mwork, self._pwork, self._zwork)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the initial state: theta0, P0 = p0 I, empty histories, zeroed counters."""
+        cfg = self.config
+        self._theta[:] = 0.0 if cfg.theta0 is None else np.asarray(cfg.theta0, dtype=float)
+        self._P[:] = np.eye(self._theta.size) * cfg.p0
+        self._past[:] = 0.0
+        self._sc[:] = 0.0
+        self._sc[[S_RHO, S_ALPHA, S_LAMBDA, S_LO, S_HI, S_EPS, S_BETA, S_Y_PRED]] = [
+            cfg.rho_init, 1.0, np.nan, np.nan, np.nan, np.nan, 1.0, np.nan]
+        self._cnt[:] = 0
+        self._cnt[C_PRBS] = _PRBS_SEED
+
+    def step(self, y: float, y_ref: float = 0.0, u_applied: float | None = None) -> float:
+        """One sample: identify with y(t), return u(t) within [u_min, u_max].
+
+        ``u_applied`` is the input that really reached the plant since the previous call (by
+        default the u last returned). A non-finite argument is rejected and counted, the
+        state is left untouched and the last output is returned again.
+        """
+        has_applied = u_applied is not None
+        return st_step(*self._arrays, float(y), float(y_ref),
+                       float(u_applied) if has_applied else 0.0, has_applied)
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Current estimate [a1..a_na, b1..b_nb] (a copy)."""
+        return self._theta.copy()
+
+    @property
+    def alpha(self) -> float:
+        """Pole-shift factor chosen at the last step (1 while warming up)."""
+        return float(self._sc[S_ALPHA])
+
+    @property
+    def alpha_bounds(self) -> tuple[float, float]:
+        """Feasible alpha interval [lo, hi] of the last designed step (NaN before any)."""
+        return float(self._sc[S_LO]), float(self._sc[S_HI])
+
+    @property
+    def u(self) -> float:
+        """The output last returned."""
+        return float(self._sc[S_U])
+
+    @property
+    def rho(self) -> float:
+        """Forgetting factor used at the last update."""
+        return float(self._sc[S_RHO])
+
+    @property
+    def root_radius(self) -> float:
+        """lambda: largest |pole| of the identified A at the last designed step."""
+        return float(self._sc[S_LAMBDA])
+
+    @property
+    def prediction(self) -> float:
+        """y_hat(t+1) predicted at the last step for the output then returned."""
+        return float(self._sc[S_Y_PRED])
+
+    @property
+    def status(self) -> str:
+        """What the last step did: warmup, active, singular or rejected."""
+        return STATUS_NAMES[int(self._cnt[C_STATUS])]
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """Samples accepted, rejected, constraint firings, covariance resets, singular designs,
+        steps where no alpha met the limits (u clipped)."""
+        return {name: int(self._cnt[i]) for i, name in enumerate(COUNTER_NAMES)}

@@ -1,0 +1,47 @@
+"""Shared fixtures: the design test vectors shipped with the tests (from shared/data)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="session")
+def pole_shift_cases() -> list[dict]:
+    return json.loads((DATA / "pole_shift_vectors.json").read_text())["cases"]
+
+
+def match_roots(actual: np.ndarray, expected: np.ndarray) -> float:
+    """Largest distance from each expected root to a distinct nearest actual root."""
+    remaining = list(np.asarray(actual, dtype=complex))
+    worst = 0.0
+    for target in np.asarray(expected, dtype=complex):
+        distances = [abs(r - target) for r in remaining]
+        k = int(np.argmin(distances))
+        worst = max(worst, distances[k])
+        remaining.pop(k)
+    return worst
+
+
+def closed_loop_polynomial(a, b, f, g) -> np.ndarray:
+    """T = A F + B G, coefficients of q^0, q^-1, ... (independent of the kernels)."""
+    A = np.r_[1.0, a]
+    B = np.r_[0.0, b]
+    AF = np.convolve(A, np.r_[1.0, f])
+    BG = np.convolve(B, g)
+    T = np.zeros(max(AF.size, BG.size))
+    T[: AF.size] += AF
+    T[: BG.size] += BG
+    return T
+
+
+def poly_roots_with_exact_zeros(T: np.ndarray) -> np.ndarray:
+    """Roots of z^deg T(z^-1), trailing |T_k| <= 1e-12 max|T| taken as exact zeros (SPEC-ST 8)."""
+    T = np.asarray(T, dtype=float)
+    k = T.size
+    while k > 1 and abs(T[k - 1]) <= 1e-12 * np.max(np.abs(T)):
+        k -= 1
+    return np.r_[np.roots(T[:k]), np.zeros(T.size - k)]

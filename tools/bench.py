@@ -1,0 +1,147 @@
+"""Controller cost benchmark: per-call percentiles, numba against plain numpy, in one run.
+
+The trace is the paper's SISO test (60 s, seed 1) recorded once in closed loop; every timed
+variant replays it, so all of them see the same data. Timing is wall clock per call
+(``perf_counter_ns``) after warm-up, with the garbage collector frozen and off.
+"""
+
+import gc
+import os
+import platform
+import time
+
+import numpy as np
+
+from controller import SelfTuningController
+from controller.identifier import BETA_MODES, crls_update, fill_regressor
+from controller.pole_shift import TIE_BREAKS, pole_shift_control
+from tools.numpy_reference import NumpySelfTuning
+from tools.siso import SisoCase, run_siso
+
+TARGET_P99_US = 20.0
+"""Issue 2's target for one controller step on this 2-core machine."""
+
+
+def _percentiles(ns: np.ndarray) -> dict:
+    us = ns / 1e3
+    return {"n": int(us.size), "p50_us": float(np.percentile(us, 50)),
+            "p99_us": float(np.percentile(us, 99)), "p999_us": float(np.percentile(us, 99.9)),
+            "max_us": float(us.max()), "mean_us": float(us.mean())}
+
+
+def _time_calls(call, n: int) -> np.ndarray:
+    out = np.empty(n, dtype=np.int64)
+    clock = time.perf_counter_ns
+    for k in range(n):
+        start = clock()
+        call(k)
+        out[k] = clock() - start
+    return out
+
+
+def _past(x: np.ndarray, k: int, count: int) -> np.ndarray:
+    """[x[k-1], ..., x[k-count]], zero before the trace starts."""
+    return np.array([x[k - i] if k - i >= 0 else 0.0 for i in range(1, count + 1)])
+
+
+def _controller_step(trace, params: dict, repeats: int) -> np.ndarray:
+    ctl = SelfTuningController(**params)
+    n = trace.y.size
+    parts = []
+    for _ in range(repeats):
+        ctl.reset()
+        parts.append(_time_calls(lambda k: ctl.step(trace.y[k], trace.y_ref[k]), n))
+    return np.concatenate(parts)
+
+
+def _identifier(trace, params: dict, repeats: int) -> np.ndarray:
+    """crls_update alone, fed the recorded y and applied u."""
+    ctl = SelfTuningController(**params)
+    cfg = ctl.config
+    n = cfg.na + cfg.nb
+    phis = np.zeros((trace.y.size, n))
+    for k in range(trace.y.size):
+        fill_regressor(phis[k], _past(trace.y, k, cfg.na), _past(trace.u, k, cfg.nb))
+    theta = np.zeros(n)
+    P = np.eye(n) * cfg.p0
+    work = np.zeros(3 * n)
+    beta_mode = BETA_MODES[cfg.beta_mode]
+    parts = []
+    for _ in range(repeats):
+        theta[:] = 0.0
+        P[:] = np.eye(n) * cfg.p0
+        parts.append(_time_calls(lambda k: crls_update(
+            theta, P, phis[k], trace.y[k], 0.99, k >= cfg.constrain_after, cfg.beta0,
+            beta_mode, cfg.n1_floor, cfg.p0, np.inf, work), trace.y.size))
+    return np.concatenate(parts)
+
+
+def _pole_shift(trace, params: dict, repeats: int) -> np.ndarray:
+    """pole_shift_control alone (design, lambda, exact alpha), on the recorded estimates."""
+    cfg = SelfTuningController(**params).config
+    na, nb = cfg.na, cfg.nb
+    m = na + nb - 1
+    error = trace.y - trace.y_ref
+    rows = []
+    for k in np.flatnonzero(trace.active):
+        a, b = trace.theta[k, :na], trace.theta[k, na:]
+        X = np.r_[-_past(trace.u, k, nb - 1), -error[k], -_past(error, k, na - 1)]
+        c = -a[0] * trace.y[k] - a[1:] @ _past(trace.y, k, na - 1) \
+            + b[1:] @ _past(trace.u, k, nb - 1)
+        rows.append((a.copy(), b.copy(), X, float(c), float(trace.y_ref[k])))
+    omega = np.zeros(m)
+    mwork = np.zeros((m, 4 * m))
+    pwork = np.zeros((na + 2, na))
+    zwork = np.zeros(na, dtype=np.complex128)
+    work = np.zeros(3 * na + 2 + m)
+    tie = TIE_BREAKS[cfg.tie_break]
+
+    def call(k):
+        a, b, X, c, y_ref = rows[k]
+        pole_shift_control(a, b, X, c, y_ref, cfg.u_min, cfg.u_max, cfg.alpha_min,
+                           cfg.alpha_max, cfg.stab_margin, cfg.cond_max, tie, 1.0, omega,
+                           mwork, pwork, zwork, work)
+
+    return np.concatenate([_time_calls(call, len(rows)) for _ in range(repeats)])
+
+
+def _numpy_step(trace, params: dict, n: int) -> np.ndarray:
+    ref = NumpySelfTuning(SelfTuningController(**params).config)
+    return _time_calls(lambda k: ref.step(trace.y[k], trace.y_ref[k]), n)
+
+
+def run_bench(repeats: int = 5) -> dict:
+    """Time the controller step and its two halves; JSON-ready result."""
+    case = SisoCase()
+    params = {"na": 3, "nb": 3, "u_min": -case.u_limit, "u_max": case.u_limit,
+              "alpha_min": case.alpha_min}
+    trace = run_siso(case)
+    # warm-up: compile or load every kernel before timing
+    _controller_step(trace, params, 1)
+    _identifier(trace, params, 1)
+    _pole_shift(trace, params, 1)
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        step = _controller_step(trace, params, repeats)
+        ident = _identifier(trace, params, repeats)
+        shift = _pole_shift(trace, params, repeats)
+        numpy_step = _numpy_step(trace, params, trace.y.size)
+    finally:
+        gc.enable()
+        gc.unfreeze()
+    result = {
+        "benchmark": "controller_step",
+        "trace": "SISO plant (21), 60 s at Ts = 20 ms, seed 1, closed loop",
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
+                    "processor": platform.machine()},
+        "step": _percentiles(step),
+        "identifier": _percentiles(ident),
+        "pole_shift": _percentiles(shift),
+        "numpy_step": _percentiles(numpy_step),
+        "target_p99_us": TARGET_P99_US,
+    }
+    result["step_p99_within_target"] = result["step"]["p99_us"] <= TARGET_P99_US
+    result["speedup_p50_vs_numpy"] = result["numpy_step"]["p50_us"] / result["step"]["p50_us"]
+    return result

@@ -1,0 +1,130 @@
+"""The ``upfc-hil`` command line: one subcommand per tool."""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
+    return value
+
+
+def _writable_dir(path: Path) -> Path:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise SystemExit(
+            f"upfc-hil: cannot write to output folder {path}: {exc.strerror}") from None
+    return path
+
+
+def _print_siso(summary: dict) -> None:
+    rows = [
+        ("seed", summary["seed"]),
+        ("stable", summary["stable"]),
+        ("samples run", f"{summary['samples_run']} / {summary['n_samples']}"),
+        ("param error at 1 s", summary["param_error_1s"]),
+        ("param error at 10 s", summary["param_error_10s"]),
+        ("param error at end", summary["param_error_end"]),
+        ("tracking RMS, last 30 s", summary["tracking_rms_last_30s"]),
+        ("max |u|", summary["max_abs_u"]),
+        ("alpha range", summary["alpha_range"]),
+        ("alpha outside feasible set", summary["alpha_outside_feasible"]),
+        ("controller counters", summary["controller_counters"]),
+    ]
+    for name, value in rows:
+        if isinstance(value, float):
+            value = f"{value:.4g}"
+        print(f"  {name:<28} {value}")
+
+
+def _cmd_siso(args: argparse.Namespace) -> int:
+    from tools.siso import SisoCase, run_siso, sweep, write_outputs
+
+    fields = {"duration": args.duration, "alpha_min": args.alpha_min, "u_limit": args.u_limit,
+              "noise_std": args.noise_std}
+    out = _writable_dir(args.out)
+    if args.sweep:
+        result = sweep(range(1, args.sweep + 1), **fields)
+        (out / "siso-sweep.json").write_text(json.dumps(result, indent=2) + "\n")
+        brief = {k: v for k, v in result.items() if k != "runs"}
+        print(json.dumps(brief, indent=2))
+        print(f"wrote {out / 'siso-sweep.json'}")
+        return 0 if result["stable"] == len(result["seeds"]) else 1
+    run = run_siso(SisoCase(seed=args.seed, **fields))
+    paths = write_outputs(run, out)
+    print(f"SISO test plant (21), {args.duration:g} s at Ts = 20 ms, alpha_min = {args.alpha_min}")
+    _print_siso(run.summary)
+    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    return 0 if run.summary["stable"] else 1
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from tools.bench import run_bench
+
+    result = run_bench(repeats=args.repeats)
+    text = json.dumps(result, indent=2) + "\n"
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+    print(text, end="")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="upfc-hil",
+        description="Real-time HIL bench for adaptive (self-tuning) UPFC oscillation damping.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    siso = sub.add_parser("siso", help="the paper's SISO test (Section III-C), batch mode")
+    siso.add_argument("--duration", type=_positive_float, default=60.0, help="seconds (60)")
+    siso.add_argument("--seed", type=int, default=1, help="noise seed (1)")
+    siso.add_argument("--sweep", type=_positive_int, metavar="K",
+                      help="run seeds 1..K and write the aggregate instead of one run")
+    siso.add_argument("--alpha-min", type=float, default=-1.0,
+                      help="lower alpha bound; -1 = the full stable interval (SPEC-ST 7.4a)")
+    siso.add_argument("--u-limit", type=_positive_float, default=1.0, help="|u| limit (1.0)")
+    siso.add_argument("--noise-std", type=float, default=0.001, help="equation noise (0.001)")
+    siso.add_argument("--out", type=Path, default=Path("runs/siso"), help="output folder")
+    siso.set_defaults(func=_cmd_siso)
+
+    bench = sub.add_parser("bench", help="controller step cost, numba vs plain numpy (JSON)")
+    bench.add_argument("--repeats", type=_positive_int, default=5,
+                       help="passes over the 60 s SISO trace (5)")
+    bench.add_argument("--out", type=Path, help="also write the JSON here")
+    bench.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as exc:
+        print(f"upfc-hil: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
