@@ -10,7 +10,13 @@ monotone. Everything runs in caller-owned workspaces.
 import numpy as np
 from numba import njit
 
-from controller.polynomial import bracketed_root, max_root_modulus, poly_eval, real_roots_in
+from controller.polynomial import (
+    bracketed_root,
+    max_root_modulus,
+    opposite_signs,
+    poly_eval,
+    real_roots_in,
+)
 
 TIE_MAX = 0
 """Among equally good alphas take the largest (the least shift)."""
@@ -53,7 +59,8 @@ def fill_target(a: np.ndarray, alpha: float, m: int, L: np.ndarray) -> None:
 def invert(M: np.ndarray, m: int, inverse: np.ndarray, aug: np.ndarray) -> float:
     """inverse = M^-1 by Gauss-Jordan with partial pivoting; returns the 1-norm condition number.
 
-    Returns inf when a pivot vanishes (M singular: A and B share a root, or B = 0).
+    Returns inf when a pivot vanishes (M singular: A and B share a root, or B = 0) or the
+    inverse overflows.
     ``aug`` is an (m, 2m) workspace.
     """
     norm_m = 0.0
@@ -88,14 +95,16 @@ def invert(M: np.ndarray, m: int, inverse: np.ndarray, aug: np.ndarray) -> float
                     for j in range(2 * m):
                         aug[r, j] -= factor * aug[col, j]
     norm_inv = 0.0
+    finite = True
     for j in range(m):
         col = 0.0
         for i in range(m):
             inverse[i, j] = aug[i, m + j]
             col += abs(inverse[i, j])
+        finite = finite and np.isfinite(col)
         norm_inv = max(norm_inv, col)
     cond = norm_m * norm_inv
-    return cond if np.isfinite(cond) else np.inf
+    return cond if finite and np.isfinite(cond) else np.inf
 
 
 @njit(cache=True, nogil=True)
@@ -190,7 +199,7 @@ def choose_alpha(
                 alpha, u = b, ub
             else:
                 target = u_min if k == 2 else (u_max if k == 3 else u_star)
-                if not ((ua - target) * (ub - target) < 0.0):
+                if not opposite_signs(ua - target, ub - target):
                     continue
                 alpha = bracketed_root(s, na, target, a, b, ua - target)
                 u = poly_eval(s, na, alpha)

@@ -31,6 +31,12 @@ def _eval_with_derivative(c, deg, x):
 
 
 @njit(cache=True, nogil=True)
+def opposite_signs(fa: float, fb: float) -> bool:
+    """fa and fb are non-zero with opposite signs (no product: it can underflow to zero)."""
+    return (fa < 0.0 and fb > 0.0) or (fa > 0.0 and fb < 0.0)
+
+
+@njit(cache=True, nogil=True)
 def bracketed_root(c, deg, target, a, b, fa):
     """Root of p(x) - target in [a, b] where it changes sign once (safeguarded Newton).
 
@@ -110,7 +116,7 @@ def real_roots_in(
             r = np.nan
             if fa == 0.0:
                 r = a
-            elif fa * fb < 0.0:
+            elif opposite_signs(fa, fb):
                 r = bracketed_root(dwork[k], d, 0.0, a, b, fa)
             if r == r and r > last:
                 if k == 0:

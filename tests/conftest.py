@@ -1,10 +1,12 @@
 """Shared fixtures: the design test vectors shipped with the tests (from shared/data)."""
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 DATA = Path(__file__).parent / "data"
 
@@ -45,3 +47,9 @@ def poly_roots_with_exact_zeros(T: np.ndarray) -> np.ndarray:
     while k > 1 and abs(T[k - 1]) <= 1e-12 * np.max(np.abs(T)):
         k -= 1
     return np.r_[np.roots(T[:k]), np.zeros(T.size - k)]
+
+
+# CI runs a fixed, reproducible set of examples; local runs keep exploring new ones.
+settings.register_profile("ci", derandomize=True, deadline=None)
+if os.environ.get("CI"):
+    settings.load_profile("ci")

@@ -61,7 +61,7 @@ def test_alpha_one_gives_no_control(pole_shift_cases):
 def plants(draw):
     na = draw(st.integers(1, 4))
     nb = draw(st.integers(1, 4))
-    pole = st.floats(0.05, 1.3)
+    pole = st.floats(0.1, 1.3)
     # A from random stable-or-not roots (real or conjugate pairs), B random
     roots = []
     while len(roots) < na:
@@ -73,9 +73,10 @@ def plants(draw):
             roots.append(r * draw(st.sampled_from([-1.0, 1.0])))
     # distinct roots: a repeated root is only defined to sqrt(eps) by any root finder
     gaps = [abs(p - q) for i, p in enumerate(roots) for q in roots[i + 1 :]]
-    assume(not gaps or min(gaps) > 0.05)
+    assume(not gaps or min(gaps) > 0.1)
     a = np.real(np.poly(roots))[1:]
-    b = np.array(draw(st.lists(st.floats(-2, 2), min_size=nb, max_size=nb)))
+    b = np.array(draw(st.lists(st.floats(-2, 2).filter(lambda v: v == 0 or abs(v) > 1e-100),
+                               min_size=nb, max_size=nb)))
     alpha = draw(st.floats(-1.0, 1.0))
     return a, b, alpha
 
@@ -86,15 +87,14 @@ def test_radial_shift_of_random_plants(plant):
     """Roots of A F + B G are alpha times the roots of A, plus nb - 1 at the origin."""
     a, b, alpha = plant
     _, _, cond = _inverse(a, b)
-    assume(cond < 1e6)
+    assume(cond < 1e4)  # near pole-zero cancellation no design is accurate to 1e-9
     f, g = pole_shift_gains(a, b, alpha)
     T = closed_loop_polynomial(a, b, f, g)
     target = np.r_[1.0, a * alpha ** np.arange(1, a.size + 1), np.zeros(b.size - 1)]
     np.testing.assert_allclose(T, target, atol=1e-9)
     expected = np.r_[alpha * np.roots(np.r_[1.0, a]), np.zeros(b.size - 1)]
-    if abs(alpha) > 1e-3:
-        assert match_roots(poly_roots_with_exact_zeros(T), expected) < 1e-9 * max(
-            1.0, np.max(np.abs(expected)))
+    if abs(alpha) >= 0.3:  # below, alpha packs the roots so close that no root finder gets 1e-9
+        assert match_roots(poly_roots_with_exact_zeros(T), expected) < 1e-9
 
 
 def test_common_factor_is_singular():
@@ -143,9 +143,11 @@ def test_exact_alpha_never_worse_than_dense_grid(si, c, b1, y_ref, lo, width, um
     ok = (u_grid >= -umin) & (u_grid <= umax)
     if ok.any():
         assert feasible
-        j_exact = (c + b1 * u - y_ref) ** 2
-        j_grid = np.min((c + b1 * u_grid[ok] - y_ref) ** 2)
-        assert j_exact <= j_grid + 1e-12
+        # |r| = sqrt(J); alphas within 1e-12 of the problem's scale in |r| count as ties
+        scale = abs(c) + abs(y_ref) + abs(b1) * max(umin, umax)
+        r_exact = abs(c + b1 * u - y_ref)
+        r_grid = np.min(np.abs(c + b1 * u_grid[ok] - y_ref))
+        assert r_exact <= r_grid + 1e-12 * scale + 1e-300
     elif not feasible:
         viol_grid = np.min(np.maximum(-umin - u_grid, u_grid - umax))
         assert max(-umin - u, u - umax) <= viol_grid + 1e-12

@@ -7,7 +7,9 @@ from hypothesis import strategies as st
 
 from controller.polynomial import max_root_modulus, poly_eval, real_roots_in
 
-coefficient = st.floats(-5.0, 5.0, allow_nan=False)
+# numpy's companion-matrix roots, the reference here, are meaningless for coefficients near
+# the underflow range; the kernel itself is exercised on those in the degenerate-case test
+coefficient = st.floats(-5.0, 5.0).filter(lambda v: v == 0.0 or abs(v) > 1e-6)
 
 
 def _workspaces(deg: int):
@@ -29,7 +31,7 @@ def test_real_roots_in_interval_match_numpy(coefs, lo, hi):
     scale = np.sum(np.abs(c))
     for r in found:
         assert abs(poly_eval(c, deg, r)) <= 1e-9 * scale
-    reference = np.polynomial.Polynomial(c).roots()
+    reference = np.polynomial.Polynomial(c).trim().roots()
     real = reference[np.abs(reference.imag) < 1e-7].real
     # every clearly simple real root of numpy's inside the interval is found
     derivative = np.polynomial.Polynomial(c).deriv()
@@ -50,6 +52,12 @@ def test_real_roots_known_cubic_and_degenerate_cases():
     assert real_roots_in(zero_leading, 3, -1.0, 1.0, out, dwork, rwork) == 1
     assert out[0] == pytest.approx(0.5, abs=1e-15)
     assert real_roots_in(np.zeros(4), 3, -1.0, 1.0, out, dwork, rwork) == 0
+    # a coefficient near underflow: p'(x) changes sign across x = 0 by values whose product
+    # underflows; the roots +-0.5 of 1/16 - x^4 must still be found
+    tiny = np.array([0.0625, 0.0, 6e-237, 0.0, -1.0])
+    out, dwork, rwork = _workspaces(4)
+    assert real_roots_in(tiny, 4, -1.0, 1.0, out, dwork, rwork) == 2
+    np.testing.assert_allclose(out[:2], [-0.5, 0.5], atol=1e-15)
 
 
 @settings(max_examples=300, deadline=None)
