@@ -51,6 +51,7 @@ def _print_siso(summary: dict) -> None:
         ("alpha range", summary["alpha_range"]),
         ("alpha outside feasible set", summary["alpha_outside_feasible"]),
         ("controller counters", summary["controller_counters"]),
+        ("faster than real time", f"{summary['real_time_factor']:.0f}x"),
     ]
     for name, value in rows:
         if isinstance(value, float):

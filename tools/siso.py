@@ -6,6 +6,7 @@ the machine allows (batch mode: no clock, no transport).
 """
 
 import json
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -87,6 +88,7 @@ def run_siso(case: SisoCase) -> SisoRun:
     active = np.zeros(n, dtype=bool)
     theta = np.full((n, 6), np.nan)
     stable = True
+    started = time.perf_counter()
     for k in range(n):
         y[k] = plant.measure(noise[k])
         if not abs(y[k]) <= case.diverge_limit:
@@ -98,9 +100,12 @@ def run_siso(case: SisoCase) -> SisoRun:
         active[k] = ctl.status == "active"
         lo[k], hi[k] = ctl.alpha_bounds
         theta[k] = ctl.theta
+    wall = time.perf_counter() - started
     run = SisoRun(case, np.arange(n) * case.ts, y, y_ref, u, alpha, lo, hi, active, theta,
                   plant.theta, {})
     run.summary = summarise(run, stable, ctl.counters)
+    run.summary["wall_time_s"] = wall
+    run.summary["real_time_factor"] = int(np.isfinite(u).sum()) * case.ts / wall
     return run
 
 
@@ -216,6 +221,11 @@ def write_recording(run: SisoRun, path: Path) -> None:
         "siso/alpha": np.column_stack([run.alpha[done], run.alpha_lo[done], run.alpha_hi[done]]),
         "siso/theta/a": run.theta[done, :3],
         "siso/theta/b": run.theta[done, 3:],
+    }, names={
+        "siso/output": ["y", "y_ref"],
+        "siso/alpha": ["alpha", "feasible low", "feasible high"],
+        "siso/theta/a": list(THETA_NAMES[:3]),
+        "siso/theta/b": list(THETA_NAMES[3:]),
     })
 
 
