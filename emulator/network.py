@@ -1,0 +1,168 @@
+"""Kundur's two-area network (Example 12.6) from the published data, as an admittance model.
+
+Per unit on 100 MVA; lines as pi sections from the per-km data, generator step-up transformers,
+loads and the shunt capacitors at buses 7 and 9. Circuit ``b`` of the 7-8 tie is split at its
+centre (bus 12) so that faults "at the centre of 7-8" have a node; circuit ``a`` is the one the
+UPFC sits on (at bus 7).
+"""
+
+import json
+from dataclasses import dataclass, field, replace
+from importlib import resources
+
+import numpy as np
+
+S_BASE_MVA = 100.0
+F_NOMINAL_HZ = 60.0
+MIDPOINT_BUS = 12
+"""The centre of tie circuit 7-8b."""
+
+
+class NetworkDataError(ValueError):
+    """A network description with a missing or non-physical field."""
+
+
+def load_reference_data() -> dict:
+    """The published system data shipped with the package (a copy of shared/data)."""
+    text = resources.files("emulator").joinpath("data/kundur_two_area.json").read_text()
+    return json.loads(text)
+
+
+@dataclass(frozen=True)
+class Branch:
+    """A pi section (or a transformer when b = 0) between two buses, per unit on 100 MVA."""
+
+    name: str
+    from_bus: int
+    to_bus: int
+    r: float
+    x: float
+    b: float = 0.0
+
+    @property
+    def series_admittance(self) -> complex:
+        return 1.0 / complex(self.r, self.x)
+
+
+@dataclass(frozen=True)
+class Generator:
+    name: str
+    bus: int
+    p_pu: float
+    v_pu: float
+    slack: bool = False
+    angle_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class Network:
+    """Buses (ids), branches, constant loads and shunt susceptances, generator set points."""
+
+    buses: tuple[int, ...]
+    branches: tuple[Branch, ...]
+    generators: tuple[Generator, ...]
+    load_p: dict[int, float] = field(default_factory=dict)
+    load_q: dict[int, float] = field(default_factory=dict)
+    shunt_b: dict[int, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        known = set(self.buses)
+        if len(known) != len(self.buses):
+            raise NetworkDataError("bus ids must be unique")
+        for br in self.branches:
+            for end in (br.from_bus, br.to_bus):
+                if end not in known:
+                    raise NetworkDataError(f"branch {br.name}: bus {end} does not exist")
+            if not (br.r >= 0.0 and br.x > 0.0 and br.b >= 0.0):
+                raise NetworkDataError(
+                    f"branch {br.name}: non-physical impedance r={br.r}, x={br.x}, b={br.b}")
+        for table, what in ((self.load_p, "load"), (self.load_q, "load"),
+                            (self.shunt_b, "shunt")):
+            for bus, value in table.items():
+                if bus not in known:
+                    raise NetworkDataError(f"{what} at bus {bus}: bus does not exist")
+                if not np.isfinite(value):
+                    raise NetworkDataError(f"{what} at bus {bus}: value {value} is not finite")
+        slacks = [g for g in self.generators if g.slack]
+        if len(slacks) != 1:
+            raise NetworkDataError(f"exactly one slack generator needed, got {len(slacks)}")
+        for g in self.generators:
+            if g.bus not in known:
+                raise NetworkDataError(f"generator {g.name}: bus {g.bus} does not exist")
+            if not (0.5 <= g.v_pu <= 1.5):
+                raise NetworkDataError(f"generator {g.name}: voltage set point {g.v_pu} pu")
+
+    def index(self, bus: int) -> int:
+        """Row of ``bus`` in the admittance matrix."""
+        return self.buses.index(bus)
+
+    def branch(self, name: str) -> Branch:
+        for br in self.branches:
+            if br.name == name:
+                return br
+        raise KeyError(name)
+
+    def without(self, *names: str) -> "Network":
+        """The same network with the named branches out of service."""
+        missing = set(names) - {br.name for br in self.branches}
+        if missing:
+            raise NetworkDataError(f"no branch named {sorted(missing)}")
+        return replace(self, branches=tuple(b for b in self.branches if b.name not in names))
+
+
+def admittance_matrix(net: Network) -> np.ndarray:
+    """Bus admittance matrix Y (complex, n_bus x n_bus) with line charging and shunts."""
+    n = len(net.buses)
+    Y = np.zeros((n, n), dtype=complex)
+    for br in net.branches:
+        i, j = net.index(br.from_bus), net.index(br.to_bus)
+        y = br.series_admittance
+        Y[i, i] += y + 0.5j * br.b
+        Y[j, j] += y + 0.5j * br.b
+        Y[i, j] -= y
+        Y[j, i] -= y
+    for bus, b in net.shunt_b.items():
+        Y[net.index(bus), net.index(bus)] += 1j * b
+    return Y
+
+
+def kundur_network(tie_km: float = 110.0, data: dict | None = None) -> Network:
+    """The textbook system; ``tie_km`` is the length of each 7-8 and 8-9 circuit.
+
+    The published solution has 110 km per tie circuit; Table I's conditions lengthen the ties.
+    """
+    data = load_reference_data() if data is None else data
+    if not (tie_km > 0.0 and np.isfinite(tie_km)):
+        raise NetworkDataError(f"tie_km must be a positive length, got {tie_km}")
+    per_km = data["lines"]["per_km_pu_100MVA_230kV"]
+    r_km, x_km, b_km = per_km["r"], per_km["x"], per_km["b_total"]
+    branches: list[Branch] = []
+    for seg in data["lines"]["segments"]:
+        tie = {seg["from"], seg["to"]} in ({7, 8}, {8, 9})
+        km = tie_km if tie else seg["km"]
+        for k in range(seg["circuits"]):
+            name = f"L{seg['from']}_{seg['to']}{'ab'[k]}"
+            if name == "L7_8b":
+                half = 0.5 * km
+                branches.append(Branch("L7_12b", 7, MIDPOINT_BUS, r_km * half, x_km * half,
+                                       b_km * half))
+                branches.append(Branch("L12_8b", MIDPOINT_BUS, 8, r_km * half, x_km * half,
+                                       b_km * half))
+            else:
+                branches.append(Branch(name, seg["from"], seg["to"], r_km * km, x_km * km,
+                                       b_km * km))
+    x_t = data["transformers"]["data"]["x_pu_100MVA"]
+    for tr in data["transformers"]["list"]:
+        branches.append(Branch(f"T{tr['from']}{tr['to']}", tr["from"], tr["to"], 0.0, x_t))
+    generators = []
+    for g in data["generators"]["dispatch"]:
+        slack = g["type"] == "slack"
+        p = 0.0 if slack else g["P_MW"] / S_BASE_MVA
+        generators.append(Generator(g["gen"], g["bus"], p, g["V_pu"], slack,
+                                    g.get("angle_deg", 0.0)))
+    loads = data["loads_and_shunts"]
+    load_p = {bus: loads[f"bus{bus}"]["P_MW"] / S_BASE_MVA for bus in (7, 9)}
+    load_q = {bus: loads[f"bus{bus}"]["Q_Mvar"] / S_BASE_MVA for bus in (7, 9)}
+    shunt_b = {bus: loads[f"bus{bus}"]["capacitor_Mvar_at_1pu"] / S_BASE_MVA for bus in (7, 9)}
+    buses = (*(b["bus"] for b in data["buses"]["list"]), MIDPOINT_BUS)
+    return Network(buses, tuple(branches), tuple(generators), load_p, load_q, shunt_b)

@@ -1,0 +1,103 @@
+"""Newton-Raphson power flow (polar form) that initialises every run.
+
+Loads are constant power here; capacitors are constant susceptances inside Y, as in the
+published solution. Runs once per run, outside any paced loop, so it is plain numpy.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from emulator.network import S_BASE_MVA, Network, admittance_matrix
+
+
+class PowerFlowError(RuntimeError):
+    """The Newton iteration did not converge: the operating point does not exist as given."""
+
+
+@dataclass(frozen=True)
+class PowerFlowResult:
+    network: Network
+    voltage: np.ndarray
+    """Complex bus voltages (pu), in ``network.buses`` order."""
+    s_gen: dict[str, complex]
+    """Complex power of each generator (pu on 100 MVA)."""
+    iterations: int
+    mismatch: float
+
+    def bus_voltage(self, bus: int) -> complex:
+        return complex(self.voltage[self.network.index(bus)])
+
+    def branch_flow(self, name: str) -> tuple[complex, complex]:
+        """(S into the branch at its from end, S into it at its to end), MW/Mvar."""
+        br = self.network.branch(name)
+        vf = self.bus_voltage(br.from_bus)
+        vt = self.bus_voltage(br.to_bus)
+        y = br.series_admittance
+        i_from = (y + 0.5j * br.b) * vf - y * vt
+        i_to = (y + 0.5j * br.b) * vt - y * vf
+        return vf * np.conj(i_from) * S_BASE_MVA, vt * np.conj(i_to) * S_BASE_MVA
+
+
+def solve_power_flow(net: Network, tol: float = 1e-10, max_iter: int = 30) -> PowerFlowResult:
+    """Solve for the bus voltages; raises PowerFlowError when Newton does not converge."""
+    Y = admittance_matrix(net)
+    n = len(net.buses)
+    s_spec = np.zeros(n, dtype=complex)
+    for bus, p in net.load_p.items():
+        s_spec[net.index(bus)] -= p
+    for bus, q in net.load_q.items():
+        s_spec[net.index(bus)] -= 1j * q
+    vm = np.ones(n)
+    va = np.zeros(n)
+    pv = []
+    slack = -1
+    for g in net.generators:
+        k = net.index(g.bus)
+        vm[k] = g.v_pu
+        if g.slack:
+            slack = k
+            va[k] = np.deg2rad(g.angle_deg)
+        else:
+            s_spec[k] += g.p_pu
+            pv.append(k)
+    va[:] = va[slack]
+    pq = [k for k in range(n) if k != slack and k not in pv]
+    theta_idx = np.array(pv + pq)
+    vm_idx = np.array(pq, dtype=int)
+    mismatch = np.inf
+    iterations = 0
+    while True:
+        V = vm * np.exp(1j * va)
+        current = Y @ V
+        s_calc = V * np.conj(current)
+        delta = s_calc - s_spec
+        f = np.r_[delta.real[theta_idx], delta.imag[vm_idx]]
+        mismatch = float(np.max(np.abs(f)))
+        if mismatch < tol or iterations == max_iter or not np.isfinite(mismatch):
+            break
+        iterations += 1
+        dS_dVm = np.diag(V) @ np.conj(Y @ np.diag(V / np.abs(V))) \
+            + np.conj(np.diag(current)) @ np.diag(V / np.abs(V))
+        dS_dVa = 1j * np.diag(V) @ np.conj(np.diag(current) - Y @ np.diag(V))
+        J = np.block([
+            [dS_dVa.real[np.ix_(theta_idx, theta_idx)], dS_dVm.real[np.ix_(theta_idx, vm_idx)]],
+            [dS_dVa.imag[np.ix_(vm_idx, theta_idx)], dS_dVm.imag[np.ix_(vm_idx, vm_idx)]],
+        ])
+        step = np.linalg.solve(J, -f)
+        va[theta_idx] += step[: theta_idx.size]
+        vm[vm_idx] += step[theta_idx.size :]
+        if np.any(vm <= 0.0):
+            mismatch = np.inf
+            break
+    if not mismatch < tol:
+        raise PowerFlowError(
+            f"power flow did not converge in {iterations} iterations (largest mismatch "
+            f"{mismatch:.3g} pu): the dispatch or loading has no solution on this network")
+    V = vm * np.exp(1j * va)
+    s_bus = V * np.conj(Y @ V)
+    s_gen = {}
+    for g in net.generators:
+        k = net.index(g.bus)
+        s_gen[g.name] = complex(s_bus[k] - s_spec[k] + (g.p_pu if not g.slack else 0.0))
+    return PowerFlowResult(net, V, s_gen, iterations, mismatch)
