@@ -34,30 +34,48 @@ def _push(past, value):
 
 
 class ArmaPlant:
-    """A discrete ARMA plant: ``measure(e)`` gives y(t), ``apply(u)`` holds u over [t, t+1)."""
+    """A discrete ARMA plant behind the ``emulator.plant.Plant`` interface.
 
-    def __init__(self, a: tuple[float, ...] = PAPER_A, b: tuple[float, ...] = PAPER_B) -> None:
+    ``noise[t]`` is the equation noise e(t) (zeros by default, for as many samples as given);
+    ``measurement()`` is [y(t)], and ``step()`` applies the held u over [t, t+1).
+    """
+
+    measurement_names = ("y",)
+
+    def __init__(self, a: tuple[float, ...] = PAPER_A, b: tuple[float, ...] = PAPER_B,
+                 noise: np.ndarray | None = None, dt: float = 0.02) -> None:
         self.a = np.asarray(a, dtype=np.float64)
         self.b = np.asarray(b, dtype=np.float64)
         if self.a.ndim != 1 or self.b.ndim != 1 or self.a.size == 0 or self.b.size == 0:
             raise ValueError("a and b must be non-empty sequences of coefficients")
         if not (np.all(np.isfinite(self.a)) and np.all(np.isfinite(self.b))):
             raise ValueError("plant coefficients must be finite")
+        self.noise = np.zeros(1) if noise is None else np.asarray(noise, dtype=np.float64)
+        self.dt = dt
         self._y_past = np.zeros(self.a.size)
         self._u_past = np.zeros(self.b.size)
-        self._y = 0.0
+        self.reset()
 
     @property
     def theta(self) -> np.ndarray:
         """The true parameters [a..., b...] in the identifier's layout."""
         return np.concatenate([self.a, self.b])
 
-    def measure(self, e: float = 0.0) -> float:
-        """The output y(t) with the equation noise e(t) of this sample."""
-        self._y = arma_output(self.a, self.b, self._y_past, self._u_past, float(e))
-        return self._y
+    def reset(self) -> None:
+        self._y_past[:] = 0.0
+        self._u_past[:] = 0.0
+        self._k = 0
+        self.time = 0.0
+        self.u = 0.0
+        self._y = float(self.noise[0])
 
-    def apply(self, u: float) -> None:
-        """Apply u(t) and advance to t+1."""
+    def measurement(self) -> np.ndarray:
+        return np.array([self._y])
+
+    def step(self) -> None:
         _push(self._y_past, self._y)
-        _push(self._u_past, float(u))
+        _push(self._u_past, float(self.u))
+        self._k += 1
+        self.time = self._k * self.dt
+        e = self.noise[self._k] if self._k < self.noise.size else 0.0
+        self._y = arma_output(self.a, self.b, self._y_past, self._u_past, float(e))

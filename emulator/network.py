@@ -16,6 +16,8 @@ S_BASE_MVA = 100.0
 F_NOMINAL_HZ = 60.0
 MIDPOINT_BUS = 12
 """The centre of tie circuit 7-8b."""
+SERIES_NODE = 13
+"""The UPFC series converter's line-side node: bus 7 -- x_se + V_se -- node 13 -- circuit a."""
 
 
 class NetworkDataError(ValueError):
@@ -126,20 +128,28 @@ def admittance_matrix(net: Network) -> np.ndarray:
     return Y
 
 
-def kundur_network(tie_km: float = 110.0, data: dict | None = None) -> Network:
-    """The textbook system; ``tie_km`` is the length of each 7-8 and 8-9 circuit.
+def kundur_network(tie_km: float = 110.0, x_series: float | None = None,
+                   area1_mw: float | None = None, data: dict | None = None) -> Network:
+    """The textbook system, or one of the paper's variants of it.
 
-    The published solution has 110 km per tie circuit; Table I's conditions lengthen the ties.
+    ``tie_km`` is the length of each of the two 7-8 circuits (110 km in the textbook; Table I
+    lengthens them). ``x_series`` inserts the UPFC's series transformer (reactance, pu on
+    100 MVA) between bus 7 and circuit a at node 13. ``area1_mw`` sets G1 and G2 to half of it
+    each (the dispatch that sets the inter-area transfer; G3 is the slack).
     """
     data = load_reference_data() if data is None else data
     if not (tie_km > 0.0 and np.isfinite(tie_km)):
         raise NetworkDataError(f"tie_km must be a positive length, got {tie_km}")
+    if x_series is not None and not (x_series > 0.0 and np.isfinite(x_series)):
+        raise NetworkDataError(f"x_series must be a positive reactance, got {x_series}")
+    if area1_mw is not None and not (0.0 < area1_mw <= 1800.0):
+        raise NetworkDataError(
+            f"area1_mw must lie in (0, 1800] MW (two 900 MVA machines), got {area1_mw}")
     per_km = data["lines"]["per_km_pu_100MVA_230kV"]
     r_km, x_km, b_km = per_km["r"], per_km["x"], per_km["b_total"]
     branches: list[Branch] = []
     for seg in data["lines"]["segments"]:
-        tie = {seg["from"], seg["to"]} in ({7, 8}, {8, 9})
-        km = tie_km if tie else seg["km"]
+        km = tie_km if {seg["from"], seg["to"]} == {7, 8} else seg["km"]
         for k in range(seg["circuits"]):
             name = f"L{seg['from']}_{seg['to']}{'ab'[k]}"
             if name == "L7_8b":
@@ -148,6 +158,10 @@ def kundur_network(tie_km: float = 110.0, data: dict | None = None) -> Network:
                                        b_km * half))
                 branches.append(Branch("L12_8b", MIDPOINT_BUS, 8, r_km * half, x_km * half,
                                        b_km * half))
+            elif name == "L7_8a" and x_series is not None:
+                branches.append(Branch("Tse", 7, SERIES_NODE, 0.0, x_series))
+                branches.append(Branch("L13_8a", SERIES_NODE, 8, r_km * km, x_km * km,
+                                       b_km * km))
             else:
                 branches.append(Branch(name, seg["from"], seg["to"], r_km * km, x_km * km,
                                        b_km * km))
@@ -158,6 +172,8 @@ def kundur_network(tie_km: float = 110.0, data: dict | None = None) -> Network:
     for g in data["generators"]["dispatch"]:
         slack = g["type"] == "slack"
         p = 0.0 if slack else g["P_MW"] / S_BASE_MVA
+        if area1_mw is not None and g["bus"] in (1, 2):
+            p = 0.5 * area1_mw / S_BASE_MVA
         generators.append(Generator(g["gen"], g["bus"], p, g["V_pu"], slack,
                                     g.get("angle_deg", 0.0)))
     loads = data["loads_and_shunts"]
@@ -165,4 +181,6 @@ def kundur_network(tie_km: float = 110.0, data: dict | None = None) -> Network:
     load_q = {bus: loads[f"bus{bus}"]["Q_Mvar"] / S_BASE_MVA for bus in (7, 9)}
     shunt_b = {bus: loads[f"bus{bus}"]["capacitor_Mvar_at_1pu"] / S_BASE_MVA for bus in (7, 9)}
     buses = (*(b["bus"] for b in data["buses"]["list"]), MIDPOINT_BUS)
+    if x_series is not None:
+        buses = (*buses, SERIES_NODE)
     return Network(buses, tuple(branches), tuple(generators), load_p, load_q, shunt_b)

@@ -4,6 +4,7 @@ Loads are constant power here; capacitors are constant susceptances inside Y, as
 published solution. Runs once per run, outside any paced loop, so it is plain numpy.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,8 +40,17 @@ class PowerFlowResult:
         return vf * np.conj(i_from) * S_BASE_MVA, vt * np.conj(i_to) * S_BASE_MVA
 
 
-def solve_power_flow(net: Network, tol: float = 1e-10, max_iter: int = 30) -> PowerFlowResult:
-    """Solve for the bus voltages; raises PowerFlowError when Newton does not converge."""
+Injection = Callable[[np.ndarray], np.ndarray]
+"""Bus current injections (complex, per bus) as a function of the bus voltages."""
+
+
+def solve_power_flow(net: Network, injection: Injection | None = None, tol: float = 1e-10,
+                     max_iter: int = 30) -> PowerFlowResult:
+    """Solve for the bus voltages; raises PowerFlowError when Newton does not converge.
+
+    ``injection`` adds voltage-dependent current sources (a UPFC's converters); its part of
+    the Jacobian is taken by central differences.
+    """
     Y = admittance_matrix(net)
     n = len(net.buses)
     s_spec = np.zeros(n, dtype=complex)
@@ -70,7 +80,7 @@ def solve_power_flow(net: Network, tol: float = 1e-10, max_iter: int = 30) -> Po
     while True:
         V = vm * np.exp(1j * va)
         current = Y @ V
-        s_calc = V * np.conj(current)
+        s_calc = V * np.conj(current - _injected(injection, V))
         delta = s_calc - s_spec
         f = np.r_[delta.real[theta_idx], delta.imag[vm_idx]]
         mismatch = float(np.max(np.abs(f)))
@@ -80,6 +90,10 @@ def solve_power_flow(net: Network, tol: float = 1e-10, max_iter: int = 30) -> Po
         dS_dVm = np.diag(V) @ np.conj(Y @ np.diag(V / np.abs(V))) \
             + np.conj(np.diag(current)) @ np.diag(V / np.abs(V))
         dS_dVa = 1j * np.diag(V) @ np.conj(np.diag(current) - Y @ np.diag(V))
+        if injection is not None:
+            d_va, d_vm = _injection_jacobian(injection, vm, va)
+            dS_dVa = dS_dVa + d_va
+            dS_dVm = dS_dVm + d_vm
         J = np.block([
             [dS_dVa.real[np.ix_(theta_idx, theta_idx)], dS_dVm.real[np.ix_(theta_idx, vm_idx)]],
             [dS_dVa.imag[np.ix_(vm_idx, theta_idx)], dS_dVm.imag[np.ix_(vm_idx, vm_idx)]],
@@ -95,9 +109,32 @@ def solve_power_flow(net: Network, tol: float = 1e-10, max_iter: int = 30) -> Po
             f"power flow did not converge in {iterations} iterations (largest mismatch "
             f"{mismatch:.3g} pu): the dispatch or loading has no solution on this network")
     V = vm * np.exp(1j * va)
-    s_bus = V * np.conj(Y @ V)
+    s_bus = V * np.conj(Y @ V - _injected(injection, V))
     s_gen = {}
     for g in net.generators:
         k = net.index(g.bus)
         s_gen[g.name] = complex(s_bus[k] - s_spec[k] + (g.p_pu if not g.slack else 0.0))
     return PowerFlowResult(net, V, s_gen, iterations, mismatch)
+
+
+def _injected(injection: Injection | None, V: np.ndarray) -> np.ndarray:
+    return np.zeros_like(V) if injection is None else injection(V)
+
+
+def _injection_jacobian(injection: Injection, vm: np.ndarray, va: np.ndarray):
+    """d/d(va, vm) of -V conj(I_inj(V)) (the injection's share of the mismatch)."""
+    n = vm.size
+    d_va = np.zeros((n, n), dtype=complex)
+    d_vm = np.zeros((n, n), dtype=complex)
+    h = 1e-7
+
+    def s_inj(m, a):
+        V = m * np.exp(1j * a)
+        return -V * np.conj(injection(V))
+
+    for j in range(n):
+        step = np.zeros(n)
+        step[j] = h
+        d_va[:, j] = (s_inj(vm, va + step) - s_inj(vm, va - step)) / (2 * h)
+        d_vm[:, j] = (s_inj(vm + step, va) - s_inj(vm - step, va)) / (2 * h)
+    return d_va, d_vm

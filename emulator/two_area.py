@@ -1,72 +1,38 @@
-"""Kundur's two-area system as a plant: initialised from the power flow, stepped by RK4.
+"""Kundur's two-area system with the UPFC as a plant: operating point, parameters, topologies.
 
-The Python object builds the parameter table, the initial state and the network matrix of the
-topology once; ``step`` calls one numba kernel over preallocated arrays.
+The Python object finds the operating point (power flow with the UPFC's injections and the
+dispatch that gives the condition's inter-area transfer), fills the parameter tables and the
+initial state, and factorises the network matrix of every topology the scenario can reach;
+``step`` is one call of the RK4 kernel over preallocated arrays.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from emulator.dynamics import (
-    DELTA,
-    ED1,
-    ED2,
-    EQ1,
-    EQ2,
-    G_BASE,
-    G_D,
-    G_EMAX,
-    G_EMIN,
-    G_H,
-    G_K2,
-    G_K3,
-    G_K4,
-    G_KA,
-    G_PREF,
-    G_R,
-    G_RA,
-    G_T1,
-    G_T3,
-    G_T4,
-    G_T5,
-    G_T6,
-    G_TB,
-    G_TC,
-    G_TD01,
-    G_TD02,
-    G_TQ01,
-    G_TQ02,
-    G_TR,
-    G_VREF,
-    G_X2,
-    G_XD,
-    G_XD1,
-    G_XQ,
-    G_XQ1,
-    N_GPAR,
-    N_STATES,
-    OMEGA,
-    VM,
-    XG1,
-    XG2,
-    XLL,
-    Z1,
-    Z2,
-    Z3,
-    derivatives,
-    rk4_step,
+from emulator import dynamics as dyn
+from emulator.faults import fault_admittance, zero_sequence_impedance
+from emulator.network import (
+    MIDPOINT_BUS,
+    S_BASE_MVA,
+    SERIES_NODE,
+    Network,
+    admittance_matrix,
+    kundur_network,
 )
-from emulator.network import S_BASE_MVA, Network, admittance_matrix, kundur_network
-from emulator.power_flow import PowerFlowResult, solve_power_flow
+from emulator.power_flow import PowerFlowError, PowerFlowResult, solve_power_flow
 
 PAPER_INERTIA_S = {"G1": 6.5, "G2": 6.5, "G3": 6.15, "G4": 6.15}
 """Table III (the textbook has 6.175 for G3 and G4)."""
 
+SETTINGS = ("none", "pi", "pi+st")
+"""none: series converter held at its initial injection; pi: the Fig. 2 PI controls;
+pi+st: PI plus the self-tuning add-on (composed by the driver, which feeds u)."""
+
 
 @dataclass(frozen=True)
 class MachineModel:
-    """Table III data for one machine, exciter, governor and turbine (machine base)."""
+    """Table III data for each machine, exciter, governor and turbine (machine base)."""
 
     s_mva: float = 900.0
     ra: float = 0.0025
@@ -97,6 +63,130 @@ class MachineModel:
     t6: float = 0.72
 
 
+@dataclass(frozen=True)
+class UpfcModel:
+    """UPFC constants (pu on 100 MVA, v_dc on its 42.4 kV base) and PI gains.
+
+    Table IV: both coupling transformers 100 MVA with 0.1 pu leakage; DC link 10 mF at
+    42.4 kV, so H_dc = C V_dc^2 / (2 S_base) = 0.090 s. The operating point injects ``v_q0`` in
+    quadrature with V7 (a leading series voltage that raises the transfer) at the paper's
+    steady-state m_se = 0.475, which fixes k_se = v_q0 / 0.475: m_se = 1 is a 0.105 pu
+    injection. k_sh = 2 puts the shunt converter near m_sh = 0.48. The gains are this
+    project's (the paper does not print its Table IV gains), chosen by modal analysis to be
+    stable and deliberately not optimal: inter-area damping 5.4-7.1 % over the four
+    conditions with ``pi`` (the paper's PI: 5.7-9.9 %). The bus-7 voltage loop is integral
+    only and slow: a proportional term, or ki_v = 10, drove the inter-area mode unstable
+    (-4 % damping at condition I with ki_v = 1, measured).
+    """
+
+    x_se: float = 0.1
+    x_sh: float = 0.1
+    v_q0: float = 0.05
+    m_se0: float = 0.475
+    k_sh: float = 2.0
+    c_dc_f: float = 0.010
+    v_dc_kv: float = 42.4
+    g_loss: float = 0.001
+    t_meas: float = 0.01
+    kp_p: float = 0.01
+    ki_p: float = 1.0
+    kp_q: float = 0.01
+    ki_q: float = 2.0
+    kp_v: float = 0.0
+    ki_v: float = 0.2
+    kp_dc: float = 0.05
+    ki_dc: float = 1.0
+    m_se_max: float = 1.0
+    m_sh_max: float = 1.0
+
+    @property
+    def k_se(self) -> float:
+        return self.v_q0 / self.m_se0
+
+    @property
+    def h_dc(self) -> float:
+        return 0.5 * self.c_dc_f * (self.v_dc_kv * 1e3) ** 2 / (S_BASE_MVA * 1e6)
+
+
+@dataclass(frozen=True)
+class Condition:
+    """An operating condition: inter-area transfer P78 (MW, both circuits, at bus 7) and the
+    length of each 7-8 circuit (km)."""
+
+    name: str
+    p78_mw: float
+    tie_km: float
+
+
+def _upfc_injection(net: Network, upfc: UpfcModel, p_shunt: float):
+    """Current injections of the UPFC at its operating point, for the power flow."""
+    r7 = net.index(7)
+    r13 = net.index(SERIES_NODE)
+    y_se = 1.0 / (1j * upfc.x_se)
+
+    def inject(V: np.ndarray) -> np.ndarray:
+        out = np.zeros_like(V)
+        unit = V[r7] / abs(V[r7])
+        i_s = 1j * upfc.v_q0 * unit * y_se
+        out[r7] -= i_s
+        out[r13] += i_s
+        out[r7] -= np.conj(p_shunt / V[r7])  # the shunt converter draws the series power
+        return out
+
+    return inject
+
+
+def _upfc_powers(pf: PowerFlowResult, upfc: UpfcModel) -> tuple[complex, complex, float]:
+    """(current into the series converter at bus 7, S of circuit a at node 13, P delivered by
+    the series converter) at the operating point."""
+    v7 = pf.bus_voltage(7)
+    v_se = 1j * upfc.v_q0 * v7 / abs(v7)
+    i_series = (v7 + v_se - pf.bus_voltage(SERIES_NODE)) / (1j * upfc.x_se)
+    s_line = pf.branch_flow("L13_8a")[0] / S_BASE_MVA
+    return i_series, s_line, float((v_se * np.conj(i_series)).real)
+
+
+def p78(pf: PowerFlowResult, upfc: UpfcModel | None = None) -> float:
+    """Inter-area transfer out of bus 7 over both circuits (MW)."""
+    circuit_b = pf.branch_flow("L7_12b")[0].real
+    if upfc is None:
+        return float(pf.branch_flow("L7_8a")[0].real + circuit_b)
+    i_series, _, _ = _upfc_powers(pf, upfc)
+    return float((pf.bus_voltage(7) * np.conj(i_series)).real * S_BASE_MVA + circuit_b)
+
+
+def operating_point(condition: Condition, upfc: UpfcModel) -> tuple[PowerFlowResult, float]:
+    """Power flow with the UPFC, G1 = G2 dispatched so that P78 meets the condition.
+
+    Returns the solution and the series converter's real power (pu). Secant on the area-1
+    generation; the shunt converter's draw follows the series power (fixed point).
+    """
+    area1 = [1400.0, 1400.0 + (condition.p78_mw - 400.0)]
+    p_shunt = 0.0
+    results = []
+    for _ in range(30):
+        net = kundur_network(condition.tie_km, x_series=upfc.x_se, area1_mw=area1[-1])
+        try:
+            pf = solve_power_flow(net, injection=_upfc_injection(net, upfc, p_shunt))
+        except PowerFlowError as exc:
+            raise PowerFlowError(
+                f"condition {condition.name} (P78 = {condition.p78_mw} MW over "
+                f"{condition.tie_km} km): {exc}") from None
+        _, _, p_se = _upfc_powers(pf, upfc)
+        results.append(p78(pf, upfc) - condition.p78_mw)
+        p_new = p_se + upfc.g_loss
+        if abs(results[-1]) < 1e-3 and abs(p_new - p_shunt) < 1e-10:
+            return pf, p_se
+        p_shunt = p_new
+        if len(results) >= 2 and results[-1] != results[-2]:
+            slope = (results[-1] - results[-2]) / (area1[-1] - area1[-2])
+            area1.append(area1[-1] - results[-1] / slope)
+        else:
+            area1.append(area1[-1] - results[-1])
+    raise PowerFlowError(f"condition {condition.name}: dispatch for P78 = "
+                         f"{condition.p78_mw} MW did not converge")
+
+
 def load_admittances(pf: PowerFlowResult) -> dict[int, complex]:
     """Constant-impedance loads equal to the power-flow loads at the solved voltages."""
     net = pf.network
@@ -105,93 +195,253 @@ def load_admittances(pf: PowerFlowResult) -> dict[int, complex]:
 
 
 class TwoAreaPlant:
-    """The textbook two-area system (no UPFC yet) at dt, initialised at its power flow."""
+    """The two-area system at dt: the textbook (``condition=None``) or a Table I condition
+    with the UPFC under one of ``SETTINGS``; implements ``emulator.plant.Plant``."""
 
-    def __init__(self, network: Network | None = None, dt: float = 1e-3,
-                 machine: MachineModel | None = None,
-                 inertia_s: dict[str, float] | None = None) -> None:
+    def __init__(self, condition: Condition | None = None, setting: str = "pi",
+                 dt: float = 1e-3, events: tuple = (), machine: MachineModel | None = None,
+                 upfc: UpfcModel | None = None, inertia_s: dict[str, float] | None = None,
+                 ) -> None:
         if not (dt > 0.0 and np.isfinite(dt)):
             raise ValueError(f"dt must be a positive time step, got {dt}")
-        self.network = kundur_network() if network is None else network
+        if setting not in SETTINGS:
+            raise ValueError(f"controller setting must be one of {SETTINGS}, got {setting!r}")
+        self.condition = condition
+        self.setting = setting
         self.dt = dt
         self.machine = MachineModel() if machine is None else machine
+        self.upfc = UpfcModel() if upfc is None else upfc
         self.inertia_s = PAPER_INERTIA_S if inertia_s is None else inertia_s
-        self.power_flow = solve_power_flow(self.network)
-        self.gen_rows = np.array([self.network.index(g.bus) for g in self.network.generators])
-        self.gpar, self.x0 = self._initialise()
-        self.Zg = self.network_matrix(self.network)
+        self.has_upfc = condition is not None
+        if self.has_upfc:
+            self.power_flow, p_se = operating_point(condition, self.upfc)
+        else:
+            self.power_flow, p_se = solve_power_flow(kundur_network()), 0.0
+        self.network = self.power_flow.network
+        net = self.network
+        self.gen_rows = np.array([net.index(g.bus) for g in net.generators])
+        out_node = SERIES_NODE if self.has_upfc else 7
+        self.rows = np.array([net.index(7), net.index(out_node), net.index(8),
+                              net.index(MIDPOINT_BUS), *self.gen_rows])
+        line_a = net.branch("L13_8a" if self.has_upfc else "L7_8a")
+        half_b = net.branch("L7_12b")
+        self.bpar = np.array([line_a.series_admittance, line_a.b, half_b.series_admittance,
+                              half_b.b], dtype=complex)
+        self.gpar, x_machines = self._machines()
+        self.upar, x_upfc = self._upfc(p_se)
+        self.x0 = np.concatenate([x_machines, x_upfc])
+        self.Zc = self.network_matrix(net)
+        self._base_topology = (self.Zc, self.bpar)
+        self.events = tuple(sorted(events, key=lambda e: e.start_s))
+        self._event_topologies = [self._topology(e) for e in self.events]
         n = self.x0.size
         self.x = self.x0.copy()
         self.time = 0.0
+        self.u = 0.0
         self._work = np.zeros((5, n))
         self._e_sys = np.zeros(len(self.gen_rows), dtype=complex)
-        self.v_bus = np.zeros(len(self.network.buses), dtype=complex)
-        self.pe = np.zeros(len(self.gen_rows))
-        self._v_save = np.zeros_like(self.v_bus)
-        self._pe_save = np.zeros_like(self.pe)
+        self.v_bus = np.zeros(len(net.buses), dtype=complex)
+        self._setting = np.zeros(5)
+        self._alg = np.zeros(dyn.N_ALG)
+        self.alg = np.zeros(dyn.N_ALG)
+        """Algebraic outputs (dynamics.ALG_NAMES) at the start of the last step."""
+        self.reset()
 
-    def _initialise(self) -> tuple[np.ndarray, np.ndarray]:
+    def _machines(self) -> tuple[np.ndarray, np.ndarray]:
         m = self.machine
         gens = self.network.generators
-        gpar = np.zeros((len(gens), N_GPAR))
-        x0 = np.zeros(len(gens) * N_STATES)
+        gpar = np.zeros((len(gens), dyn.N_GPAR))
+        x0 = np.zeros(len(gens) * dyn.N_STATES)
         base = m.s_mva / S_BASE_MVA
         for k, g in enumerate(gens):
             p = gpar[k]
-            p[[G_RA, G_XD, G_XQ, G_XD1, G_XQ1, G_X2]] = [m.ra, m.xd, m.xq, m.xd1, m.xq1, m.x2]
-            p[[G_TD01, G_TQ01, G_TD02, G_TQ02]] = [m.td01, m.tq01, m.td02, m.tq02]
-            p[[G_H, G_D, G_BASE]] = [self.inertia_s[g.name], m.damping, base]
-            p[[G_TR, G_TC, G_TB, G_KA, G_EMAX, G_EMIN]] = [m.tr, m.tc, m.tb, m.ka, m.efd_max,
-                                                          m.efd_min]
-            p[[G_R, G_T1, G_T3, G_K2, G_K3, G_K4, G_T4, G_T5, G_T6]] = [
-                m.droop, m.t1, m.t3, m.k2, m.k3, m.k4, m.t4, m.t5, m.t6]
+            p[[dyn.G_RA, dyn.G_XD, dyn.G_XQ, dyn.G_XD1, dyn.G_XQ1, dyn.G_X2]] = [
+                m.ra, m.xd, m.xq, m.xd1, m.xq1, m.x2]
+            p[[dyn.G_TD01, dyn.G_TQ01, dyn.G_TD02, dyn.G_TQ02]] = [m.td01, m.tq01, m.td02,
+                                                                  m.tq02]
+            p[[dyn.G_H, dyn.G_D, dyn.G_BASE]] = [self.inertia_s[g.name], m.damping, base]
+            p[[dyn.G_TR, dyn.G_TC, dyn.G_TB, dyn.G_KA, dyn.G_EMAX, dyn.G_EMIN]] = [
+                m.tr, m.tc, m.tb, m.ka, m.efd_max, m.efd_min]
+            p[[dyn.G_R, dyn.G_T1, dyn.G_T3, dyn.G_K2, dyn.G_K3, dyn.G_K4, dyn.G_T4, dyn.G_T5,
+               dyn.G_T6]] = [m.droop, m.t1, m.t3, m.k2, m.k3, m.k4, m.t4, m.t5, m.t6]
             v = self.power_flow.bus_voltage(g.bus)
             i_mach = np.conj(self.power_flow.s_gen[g.name] / v) / base
-            e_q = v + complex(m.ra, m.xq) * i_mach
-            delta = float(np.angle(e_q))
+            delta = float(np.angle(v + complex(m.ra, m.xq) * i_mach))
             back = np.exp(-1j * (delta - 0.5 * np.pi))
-            i_dq = i_mach * back
-            v_dq = v * back
-            i_d, i_q = i_dq.real, i_dq.imag
+            i_d, i_q = (i_mach * back).real, (i_mach * back).imag
             ed1 = (m.xq - m.xq1) * i_q
             ed2 = ed1 + (m.xq1 - m.x2) * i_q
-            eq2 = v_dq.imag + m.ra * i_q + m.x2 * i_d
+            eq2 = (v * back).imag + m.ra * i_q + m.x2 * i_d
             eq1 = eq2 + (m.xd1 - m.x2) * i_d
             efd = eq1 + (m.xd - m.xd1) * i_d
             te = ed2 * i_d + eq2 * i_q
-            o = k * N_STATES
-            x0[o + DELTA] = delta
-            x0[o + OMEGA] = 1.0
-            x0[[o + EQ1, o + ED1, o + EQ2, o + ED2]] = [eq1, ed1, eq2, ed2]
-            x0[o + VM] = abs(v)
-            x0[o + XLL] = efd / m.ka
-            x0[[o + XG1, o + XG2, o + Z1, o + Z2, o + Z3]] = te
-            p[G_VREF] = abs(v) + efd / m.ka
-            p[G_PREF] = te
+            o = k * dyn.N_STATES
+            x0[[o + dyn.DELTA, o + dyn.OMEGA]] = [delta, 1.0]
+            x0[[o + dyn.EQ1, o + dyn.ED1, o + dyn.EQ2, o + dyn.ED2]] = [eq1, ed1, eq2, ed2]
+            x0[[o + dyn.VM, o + dyn.XLL]] = [abs(v), efd / m.ka]
+            x0[[o + dyn.XG1, o + dyn.XG2, o + dyn.Z1, o + dyn.Z2, o + dyn.Z3]] = te
+            p[dyn.G_VREF] = abs(v) + efd / m.ka
+            p[dyn.G_PREF] = te
         return gpar, x0
 
-    def network_matrix(self, network: Network) -> np.ndarray:
-        """Z[:, generator buses] of a topology: loads and machine admittances included."""
+    def _upfc(self, p_se: float) -> tuple[np.ndarray, np.ndarray]:
+        u = self.upfc
+        upar = np.zeros(dyn.N_UPAR)
+        x0 = np.zeros(dyn.N_UPFC)
+        upar[dyn.P_TM] = u.t_meas
+        upar[[dyn.P_HDC, dyn.P_KSE, dyn.P_KSH, dyn.P_XSE, dyn.P_XSH]] = [
+            u.h_dc, u.k_se, u.k_sh, u.x_se, u.x_sh]
+        x0[dyn.U_VDC] = 1.0
+        if not self.has_upfc:
+            return upar, x0
+        pf = self.power_flow
+        v7 = pf.bus_voltage(7)
+        _, s_line, _ = _upfc_powers(pf, u)
+        p_shunt = p_se + u.g_loss
+        i_shunt = np.conj(p_shunt / v7)  # from bus 7 into the shunt converter
+        rho_sh = (v7 - 1j * u.x_sh * i_shunt) / (v7 / abs(v7))
+        series_on = 0.0 if self.setting == "none" else 1.0
+        upar[[dyn.P_PRESENT, dyn.P_SERIES_ON, dyn.P_SHUNT_ON, dyn.P_GLOSS]] = [
+            1.0, series_on, 1.0, u.g_loss]
+        upar[[dyn.P_PREF, dyn.P_QREF, dyn.P_VREF, dyn.P_VDCREF]] = [
+            s_line.real, s_line.imag, abs(v7), 1.0]
+        upar[[dyn.P_KPP, dyn.P_KIP, dyn.P_KPQ, dyn.P_KIQ, dyn.P_KPV, dyn.P_KIV, dyn.P_KPDC,
+              dyn.P_KIDC]] = [u.kp_p, u.ki_p, u.kp_q, u.ki_q, u.kp_v, u.ki_v, u.kp_dc, u.ki_dc]
+        upar[[dyn.P_VD0, dyn.P_VQ0, dyn.P_MSH0, dyn.P_DSH0]] = [
+            0.0, u.v_q0, abs(rho_sh) / u.k_sh, np.angle(rho_sh)]
+        upar[[dyn.P_MSE_MAX, dyn.P_MSH_MAX, dyn.P_MSE_MIN]] = [u.m_se_max, u.m_sh_max, 0.0]
+        x0[[dyn.U_PM, dyn.U_QM, dyn.U_VM]] = [s_line.real, s_line.imag, abs(v7)]
+        return upar, x0
+
+    def network_matrix(self, network: Network, fault_bus: int | None = None,
+                       fault_admittance: complex = 0.0,
+                       isolated: list[int] | None = None) -> np.ndarray:
+        """Z[:, injection nodes] of a topology: loads, machine and converter admittances in.
+
+        Columns: the generators, then bus 7 and the series node (the UPFC's injections).
+        A fault is a shunt admittance at ``fault_bus``.
+        """
+        Y = self._augmented(network, isolated)
+        if fault_bus is not None:
+            Y[network.index(fault_bus), network.index(fault_bus)] += fault_admittance
+        out = SERIES_NODE if self.has_upfc else 7
+        columns = [*self.gen_rows, network.index(7), network.index(out)]
+        return np.ascontiguousarray(np.linalg.inv(Y)[:, columns])
+
+    def _topology(self, event) -> tuple[np.ndarray, np.ndarray]:
+        """(Zc, bpar) while ``event`` is on: a fault shunt, or branches out of service."""
+        net = self.network
+        for other in self.events:
+            if other is not event and other.start_s < event.end_s and event.start_s < other.end_s:
+                raise ValueError(f"events at {event.start_s} s and {other.start_s} s overlap")
+        if event.kind == "fault":
+            if event.bus not in net.buses:
+                raise ValueError(f"fault at bus {event.bus}: no such bus in this network")
+            z2 = complex(self.full_impedance(net)[net.index(event.bus), net.index(event.bus)])
+            z0 = zero_sequence_impedance(net, event.bus,
+                                         self.upfc.x_sh if self.has_upfc else None)
+            zf = event.impedance if event.impedance != 0 else 1e-5
+            y_d = fault_admittance(event.fault_type, z2, z0, zf)
+            return self.network_matrix(net, event.bus, y_d), self.bpar
+        opened = net.without(*event.branches)
+        isolated = [b for b in opened.buses
+                    if not any(b in (br.from_bus, br.to_bus) for br in opened.branches)]
+        bpar = self.bpar.copy()
+        if {"L7_12b"} & set(event.branches):
+            bpar[dyn.B_YB] = 0.0
+            bpar[dyn.B_BB] = 0.0
+        if {"L13_8a", "L7_8a"} & set(event.branches):
+            bpar[dyn.B_YA] = 0.0
+            bpar[dyn.B_BA] = 0.0
+        return self.network_matrix(opened, isolated=isolated), bpar
+
+    def full_impedance(self, network: Network) -> np.ndarray:
+        """inv(Y) of the augmented positive-sequence network (also the negative sequence)."""
+        return np.linalg.inv(self._augmented(network))
+
+    def _augmented(self, network: Network, isolated: list[int] | None = None) -> np.ndarray:
         Y = admittance_matrix(network)
         for bus, y in load_admittances(self.power_flow).items():
             Y[network.index(bus), network.index(bus)] += y
         for k, row in enumerate(self.gen_rows):
-            Y[row, row] += self.gpar[k, G_BASE] / complex(self.gpar[k, G_RA], self.gpar[k, G_X2])
-        return np.ascontiguousarray(np.linalg.inv(Y)[:, self.gen_rows])
+            Y[row, row] += self.gpar[k, dyn.G_BASE] / complex(self.gpar[k, dyn.G_RA],
+                                                               self.gpar[k, dyn.G_X2])
+        if self.has_upfc:
+            Y[network.index(7), network.index(7)] += 1.0 / (1j * self.upfc.x_sh)
+        for bus in isolated or ():
+            Y[network.index(bus), network.index(bus)] += 1.0  # a dead node: V = 0
+        return Y
 
     def reset(self) -> None:
         self.x[:] = self.x0
         self.time = 0.0
+        self.u = 0.0
+        self._edges = sorted({edge for e in self.events for edge in (e.start_s, e.end_s)})
+        self._next = 0
+        self._topology_now = self._topology_at(0.0)
+        while self._next < len(self._edges) and self._edges[self._next] <= 1e-12:
+            self._next += 1
+
+    def _topology_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        for event, topology in zip(self.events, self._event_topologies, strict=True):
+            if event.start_s <= t + 1e-12 < event.end_s:
+                return topology
+        return self._base_topology
+
+    def _advance(self, h: float) -> None:
+        Zc, bpar = self._topology_now
+        dyn.rk4_step(self.x, h, self.gpar, self.upar, Zc, self.rows, bpar, self.u, self._work,
+                     self._e_sys, self.v_bus, self._setting, self._alg, self.alg)
 
     def step(self) -> None:
-        """Advance one dt; v_bus and pe then hold the solution at the step's start."""
-        rk4_step(self.x, self.dt, self.gpar, self.Zg, self.gen_rows, self._work, self._e_sys,
-                 self.v_bus, self.pe, self._v_save, self._pe_save)
-        self.time += self.dt
+        """Advance one dt under the held input u; ``alg`` then holds the start-of-step outputs.
 
-    def f(self, x: np.ndarray) -> np.ndarray:
-        """The state derivative at x (for linearisation and checks)."""
+        A topology change inside the step splits it at the event time, so events act at
+        their exact plant times whatever dt is.
+        """
+        t0 = self.time
+        t1 = t0 + self.dt
+        if self._next >= len(self._edges) or self._edges[self._next] >= t1 - 1e-12:
+            self._advance(self.dt)
+        else:
+            t = t0
+            start_alg = None
+            while self._next < len(self._edges) and self._edges[self._next] < t1 - 1e-12:
+                edge = self._edges[self._next]
+                self._advance(edge - t)
+                start_alg = self.alg.copy() if start_alg is None else start_alg
+                t = edge
+                self._next += 1
+                self._topology_now = self._topology_at(t)
+            self._advance(t1 - t)
+            self.alg[:] = start_alg
+        if self._next < len(self._edges) and self._edges[self._next] <= t1 + 1e-12:
+            self._next += 1
+            self._topology_now = self._topology_at(t1)
+        self.time = t1
+
+    @property
+    def measurement_names(self) -> tuple[str, ...]:
+        return (*dyn.ALG_NAMES, "v_dc", *(f"omega_{g.name}" for g in self.network.generators))
+
+    def measurement(self) -> np.ndarray:
+        """The outputs at the present state and input (dynamics.ALG_NAMES, v_dc, speeds)."""
+        Zc, bpar = self._topology_now
+        alg = np.zeros(dyn.N_ALG)
+        dyn.evaluate(self.x, self.gpar, self.upar, Zc, self.rows, bpar, self.u,
+                     self._work[4], self._e_sys, self.v_bus, self._setting, alg)
+        base = self.x.size - dyn.N_UPFC
+        speeds = self.x[[k * dyn.N_STATES + dyn.OMEGA for k in range(len(self.gen_rows))]]
+        return np.concatenate([alg, [self.x[base + dyn.U_VDC]], speeds])
+
+    def f(self, x: np.ndarray, u: float = 0.0) -> np.ndarray:
+        """The state derivative at (x, u), for linearisation and checks."""
         dx = np.zeros_like(x)
-        derivatives(x, self.gpar, self.Zg, self.gen_rows, dx, self._e_sys.copy(),
-                    self.v_bus.copy(), self.pe.copy())
+        dyn.evaluate(x, self.gpar, self.upar, self.Zc, self.rows, self.bpar, u, dx,
+                     self._e_sys.copy(), self.v_bus.copy(), np.zeros(5), np.zeros(dyn.N_ALG))
         return dx
+
+    @property
+    def state_names(self) -> list[str]:
+        names = [f"{g.name}.{s}" for g in self.network.generators for s in dyn.STATE_NAMES]
+        return names + [f"upfc.{s}" for s in dyn.UPFC_STATE_NAMES]

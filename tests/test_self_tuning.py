@@ -118,14 +118,14 @@ def test_singular_design_holds_and_dithers():
 def test_u_applied_feeds_the_identifier():
     """Plant input = controller output + a known dither: the estimate still converges."""
     rng = np.random.default_rng(3)
-    plant = ArmaPlant()
+    plant = ArmaPlant(noise=0.001 * rng.normal(size=1000))
     ctl = SelfTuningController(alpha_min=-1.0)
     u_applied = None
     for k in range(1000):
-        y = plant.measure(0.001 * rng.normal())
+        y = plant.measurement()[0]
         u = ctl.step(y, 0.1 if (k // 50) % 2 == 0 else -0.1, u_applied=u_applied)
-        u_applied = u + 0.02 * rng.choice([-1.0, 1.0])
-        plant.apply(u_applied)
+        u_applied = plant.u = u + 0.02 * rng.choice([-1.0, 1.0])
+        plant.step()
     error = np.linalg.norm(ctl.theta - plant.theta) / np.linalg.norm(plant.theta)
     assert error < 0.01
 
@@ -141,18 +141,16 @@ def _lightly_damped_plant():
 
 def _regulate(closed: bool, kick_len: int, seed: int, **params):
     a, b = _lightly_damped_plant()
-    plant = ArmaPlant(a, b)
-    rng = np.random.default_rng(seed)
-    ctl = SelfTuningController(u_min=-0.55, u_max=0.55, **params)
     n, kick_at = 1500, 50
+    plant = ArmaPlant(a, b, noise=1e-4 * np.random.default_rng(seed).normal(size=n))
+    ctl = SelfTuningController(u_min=-0.55, u_max=0.55, **params)
     y = np.zeros(n)
     u_ctl = np.zeros(n)
-    applied = 0.0
     for k in range(n):
-        y[k] = plant.measure(1e-4 * rng.normal())
-        u_ctl[k] = ctl.step(y[k], 0.0, u_applied=applied) if closed else 0.0
-        applied = u_ctl[k] + (0.5 if kick_at <= k < kick_at + kick_len else 0.0)
-        plant.apply(applied)
+        y[k] = plant.measurement()[0]
+        u_ctl[k] = ctl.step(y[k], 0.0, u_applied=plant.u) if closed else 0.0
+        plant.u = u_ctl[k] + (0.5 if kick_at <= k < kick_at + kick_len else 0.0)
+        plant.step()
     rms = float(np.sqrt(np.mean(y[kick_at:] ** 2)))
     return rms, u_ctl
 

@@ -77,7 +77,7 @@ def run_siso(case: SisoCase) -> SisoRun:
     rng = np.random.default_rng(case.seed)
     noise = rng.normal(0.0, case.noise_std, n)
     y_ref = reference(n, case.switch_every, case.ref_amp)
-    plant = ArmaPlant()
+    plant = ArmaPlant(noise=noise, dt=case.ts)
     params = {"alpha_min": case.alpha_min, **case.controller}
     ctl = SelfTuningController(na=3, nb=3, u_min=-case.u_limit, u_max=case.u_limit, **params)
     y = np.full(n, np.nan)
@@ -90,12 +90,12 @@ def run_siso(case: SisoCase) -> SisoRun:
     stable = True
     started = time.perf_counter()
     for k in range(n):
-        y[k] = plant.measure(noise[k])
+        y[k] = plant.measurement()[0]
         if not abs(y[k]) <= case.diverge_limit:
             stable = False
             break
-        u[k] = ctl.step(y[k], y_ref[k])
-        plant.apply(u[k])
+        u[k] = plant.u = ctl.step(y[k], y_ref[k])
+        plant.step()
         alpha[k] = ctl.alpha
         active[k] = ctl.status == "active"
         lo[k], hi[k] = ctl.alpha_bounds

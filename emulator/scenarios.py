@@ -1,0 +1,178 @@
+"""Scenarios as data: the paper's Table I conditions and disturbances, and user files.
+
+A scenario is JSON (a file a user writes, or a built-in name such as ``I-A``):
+
+    {"name": "my-run",
+     "condition": "II"  or  {"p78_mw": 350, "tie_km": 250},
+     "events": [{"kind": "fault", "type": "slg", "bus": 8, "start_s": 1.0, "cycles": 4},
+                {"kind": "open", "branches": ["L7_12b", "L12_8b"], "start_s": 1.0,
+                 "duration_s": 0.064}],
+     "duration_s": 20}
+
+Fault types: 3ph (three-phase to ground), slg, ll (phase-phase), llg (two-phase to ground);
+an optional "impedance_pu": [r, x] is the fault impedance (bolted by default). Buses: 1-11 of
+the textbook, 12 the centre of tie circuit 7-8b. ``textbook`` is the published system without
+UPFC and without events.
+
+Table I realised: each of the two 7-8 circuits is half the table's "tie length" (500, 500,
+800, 600 km -> 250, 250, 400, 300 km; the text's "doubled from 250 km to 400 km" for condition
+III); 8-9 keeps its 110 km. P78 (both circuits, measured at bus 7) is met by dispatching G1 =
+G2 (G3 is the slack). Disturbance B, "2-phase fault", is taken as two-phase-to-ground (F is
+the phase-phase one). Every disturbance starts at 1.0 s.
+"""
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from emulator.faults import FAULT_TYPES
+from emulator.two_area import Condition
+
+CONDITIONS = {
+    "I": Condition("I", 400.0, 250.0),
+    "II": Condition("II", 300.0, 250.0),
+    "III": Condition("III", 210.0, 400.0),
+    "IV": Condition("IV", 278.0, 300.0),
+}
+DISTURBANCE_START_S = 1.0
+CYCLE_S = 1.0 / 60.0
+DISTURBANCES = {
+    "A": {"kind": "fault", "type": "3ph", "bus": 8, "cycles": 4},
+    "B": {"kind": "fault", "type": "llg", "bus": 7, "cycles": 6},
+    "C": {"kind": "fault", "type": "slg", "bus": 8, "cycles": 4},
+    "D": {"kind": "fault", "type": "3ph", "bus": 12, "cycles": 8},
+    "E": {"kind": "fault", "type": "slg", "bus": 7, "cycles": 3},
+    "F": {"kind": "fault", "type": "ll", "bus": 12, "cycles": 4},
+    "G": {"kind": "open", "branches": ["L7_12b", "L12_8b"], "duration_s": 0.064},
+}
+TABLE_I = ("I-A", "I-B", "II-C", "II-D", "III-E", "III-F", "IV-G")
+"""The paper's seven runs (condition, disturbance)."""
+NETWORK_BUSES = tuple(range(1, 14))
+DEFAULT_DURATION_S = 20.0
+
+
+class ScenarioError(ValueError):
+    """A scenario with an unknown name, or a missing or non-physical field."""
+
+
+@dataclass(frozen=True)
+class Event:
+    """A topology change over [start_s, end_s): a fault shunt or branches opened."""
+
+    kind: str
+    start_s: float
+    end_s: float
+    fault_type: str = ""
+    bus: int = 0
+    impedance: complex = 0j
+    branches: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    condition: Condition | None
+    events: tuple[Event, ...] = field(default_factory=tuple)
+    duration_s: float = DEFAULT_DURATION_S
+
+
+def _number(spec: dict, key: str, where: str, positive: bool = True) -> float:
+    if key not in spec:
+        raise ScenarioError(f"{where}: missing field '{key}'")
+    value = spec[key]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ScenarioError(f"{where}: field '{key}' must be a number, got {value!r}")
+    if positive and not value > 0:
+        raise ScenarioError(f"{where}: field '{key}' must be positive, got {value}")
+    if not value >= 0:
+        raise ScenarioError(f"{where}: field '{key}' must not be negative, got {value}")
+    return float(value)
+
+
+def _condition(spec) -> Condition:
+    if isinstance(spec, str):
+        if spec not in CONDITIONS:
+            raise ScenarioError(f"unknown operating condition {spec!r} (known: "
+                                f"{', '.join(CONDITIONS)})")
+        return CONDITIONS[spec]
+    if not isinstance(spec, dict):
+        raise ScenarioError(f"condition must be a name or an object, got {spec!r}")
+    p78 = _number(spec, "p78_mw", "condition")
+    tie = _number(spec, "tie_km", "condition")
+    return Condition(str(spec.get("name", "custom")), p78, tie)
+
+
+def _event(spec: dict, k: int, duration: float) -> Event:
+    where = f"event {k}"
+    if not isinstance(spec, dict):
+        raise ScenarioError(f"{where}: must be an object, got {spec!r}")
+    kind = spec.get("kind")
+    start = _number(spec, "start_s", where, positive=False)
+    if start >= duration:
+        raise ScenarioError(f"{where}: start_s = {start} is not before the end of the run "
+                            f"({duration} s)")
+    if kind == "fault":
+        fault_type = spec.get("type")
+        if fault_type not in FAULT_TYPES:
+            raise ScenarioError(f"{where}: field 'type' must be one of {FAULT_TYPES}, got "
+                                f"{fault_type!r}")
+        bus = spec.get("bus")
+        if bus not in NETWORK_BUSES:
+            raise ScenarioError(f"{where}: bus {bus!r} does not exist (buses 1-13)")
+        length = _number(spec, "cycles", where) * CYCLE_S
+        r, x = spec.get("impedance_pu", [0.0, 0.0])
+        if not (r >= 0 and x >= 0):
+            raise ScenarioError(f"{where}: fault impedance must not be negative, got "
+                                f"[{r}, {x}]")
+        return Event("fault", start, start + length, fault_type, int(bus), complex(r, x))
+    if kind == "open":
+        branches = spec.get("branches")
+        if not branches or not all(isinstance(b, str) for b in branches):
+            raise ScenarioError(f"{where}: field 'branches' must list branch names")
+        length = _number(spec, "duration_s", where)
+        return Event("open", start, start + length, branches=tuple(branches))
+    raise ScenarioError(f"{where}: field 'kind' must be 'fault' or 'open', got {kind!r}")
+
+
+def parse_scenario(spec: dict) -> Scenario:
+    """A scenario from its JSON form, every field checked."""
+    if not isinstance(spec, dict):
+        raise ScenarioError("a scenario must be a JSON object")
+    unknown = set(spec) - {"name", "condition", "events", "duration_s"}
+    if unknown:
+        raise ScenarioError(f"unknown scenario fields: {sorted(unknown)}")
+    name = str(spec.get("name", "scenario"))
+    duration = _number(spec, "duration_s", name) if "duration_s" in spec \
+        else DEFAULT_DURATION_S
+    condition = None if spec.get("condition") is None else _condition(spec["condition"])
+    events = tuple(_event(e, k, duration) for k, e in enumerate(spec.get("events", [])))
+    if events and condition is None:
+        raise ScenarioError(f"{name}: events need an operating condition (the UPFC system)")
+    return Scenario(name, condition, events, duration)
+
+
+def builtin(name: str) -> Scenario:
+    """``textbook``, or ``<condition>-<disturbance>`` such as ``I-A`` ... ``IV-G``."""
+    if name == "textbook":
+        return Scenario("textbook", None)
+    cond, _, dist = name.partition("-")
+    if cond not in CONDITIONS or dist not in DISTURBANCES:
+        raise ScenarioError(
+            f"unknown scenario {name!r}: use textbook, a file, or <condition>-<disturbance> "
+            f"with conditions {', '.join(CONDITIONS)} and disturbances {', '.join(DISTURBANCES)}")
+    event = {**DISTURBANCES[dist], "start_s": DISTURBANCE_START_S}
+    return parse_scenario({"name": name, "condition": cond, "events": [event]})
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """A built-in name, or the path of a JSON scenario file."""
+    path = Path(name_or_path)
+    if path.suffix == ".json" or path.exists():
+        try:
+            spec = json.loads(path.read_text())
+        except OSError as exc:
+            raise ScenarioError(f"cannot read scenario file {path}: {exc.strerror}") from None
+        except json.JSONDecodeError as exc:
+            raise ScenarioError(f"scenario file {path} is not valid JSON: {exc}") from None
+        return parse_scenario(spec)
+    return builtin(name_or_path)

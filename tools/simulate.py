@@ -1,0 +1,144 @@
+"""Batch runs of the two-area system: plant and (for pi+st) the self-tuning add-on in one
+process, as fast as the machine allows. This is the one place that composes both sides
+without a wire (ARCHITECTURE: batch mode)."""
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bridge.recording import save_columns
+from controller import SelfTuningController
+from emulator import dynamics as dyn
+from emulator.scenarios import Scenario
+from emulator.two_area import TwoAreaPlant
+
+ST_SAMPLE_S = 0.02
+"""The add-on's sample time (the paper's 20 ms)."""
+ADDON_LIMIT = 0.55
+"""|delta m_se| limit of the add-on (the paper's)."""
+COLUMNS = ("t", "p78_mw", "q78_mvar", "p_line_mw", "q_line_mvar", "v7_pu", "v_dc_pu", "m_se",
+           "delta_m_se", "m_sh", "delta_sh", "omega_g1", "omega_g2", "omega_g3", "omega_g4",
+           "alpha")
+
+
+@dataclass
+class SimulationResult:
+    scenario: Scenario
+    setting: str
+    dt: float
+    data: np.ndarray
+    """One row per step, COLUMNS."""
+    wall_s: float
+    summary: dict
+
+    def column(self, name: str) -> np.ndarray:
+        return self.data[:, COLUMNS.index(name)]
+
+
+def make_plant(scenario: Scenario, setting: str, dt: float = 1e-3) -> TwoAreaPlant:
+    return TwoAreaPlant(scenario.condition, setting, dt, events=scenario.events)
+
+
+def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
+             duration: float | None = None, plant: TwoAreaPlant | None = None,
+             st_params: dict | None = None) -> SimulationResult:
+    """Run ``scenario`` under ``setting``; the plant may be passed in already built."""
+    duration = scenario.duration_s if duration is None else duration
+    if not duration > 0:
+        raise ValueError(f"duration must be positive, got {duration}")
+    if setting == "pi+st" and scenario.condition is None:
+        raise ValueError("the textbook system has no UPFC: use --controller none")
+    plant = make_plant(scenario, setting, dt) if plant is None else plant
+    plant.reset()
+    n = round(duration / dt)
+    every = max(1, round(ST_SAMPLE_S / dt))
+    ctl = None
+    if setting == "pi+st":
+        ctl = SelfTuningController(u_min=-ADDON_LIMIT, u_max=ADDON_LIMIT, **(st_params or {}))
+    p_line0 = plant.upar[dyn.P_PREF]
+    data = np.empty((n, len(COLUMNS)))
+    omega_rows = [k * dyn.N_STATES + dyn.OMEGA for k in range(len(plant.gen_rows))]
+    vdc_row = plant.x.size - dyn.N_UPFC + dyn.U_VDC
+    alg = plant.alg
+    alpha = np.nan
+    started = time.perf_counter()
+    for k in range(n):
+        if ctl is not None and k % every == 0:
+            # sample the line power at this instant (the start of the step about to run)
+            # u_applied: what the modulation limit let through during the last period
+            applied = alg[dyn.A_U] if k else None
+            p_line = plant.measurement()[dyn.A_PLINE]
+            plant.u = ctl.step(p_line - p_line0, 0.0, u_applied=applied)
+            alpha = ctl.alpha
+        plant.step()
+        row = data[k]
+        row[0] = plant.time - dt
+        row[1:5] = alg[dyn.A_P78 : dyn.A_QLINE + 1] * 100.0
+        row[5] = alg[dyn.A_V7]
+        row[6] = plant.x[vdc_row]
+        row[7] = alg[dyn.A_MSE]
+        row[8] = alg[dyn.A_U]
+        row[9] = alg[dyn.A_MSH]
+        row[10] = alg[dyn.A_DSH]
+        row[11:15] = plant.x[omega_rows]
+        row[15] = alpha
+        if not np.isfinite(row[1]) or abs(row[11] - 1.0) > 0.2:
+            data = data[: k + 1]
+            break
+    wall = time.perf_counter() - started
+    result = SimulationResult(scenario, setting, dt, data, wall, {})
+    result.summary = summarise(result, n, ctl)
+    return result
+
+
+def summarise(result: SimulationResult, n_planned: int, ctl) -> dict:
+    t = result.column("t")
+    p78 = result.column("p78_mw")
+    completed = len(t) == n_planned
+    last = t >= t[-1] - 5.0
+    first = (t >= 1.5) & (t < 6.5)
+    swing_first = float(np.ptp(p78[first])) if first.any() else float("nan")
+    swing_last = float(np.ptp(p78[last]))
+    summary = {
+        "scenario": result.scenario.name,
+        "controller": result.setting,
+        "dt": result.dt,
+        "steps": len(t),
+        "duration_s": float(len(t) * result.dt),
+        "completed": bool(completed),
+        "wall_s": result.wall_s,
+        "real_time_factor": float(len(t) * result.dt / result.wall_s),
+        "p78_initial_mw": float(p78[0]),
+        "p78_final_mw": float(p78[-1]),
+        "p78_swing_first_5s_mw": swing_first,
+        "p78_swing_last_5s_mw": swing_last,
+        "max_speed_deviation": float(np.max(np.abs(result.data[:, 11:15] - 1.0))),
+        "max_abs_delta_m_se": float(np.max(np.abs(result.column("delta_m_se")))),
+    }
+    if ctl is not None:
+        summary["st_counters"] = ctl.counters
+    return summary
+
+
+def write_outputs(result: SimulationResult, out: Path) -> dict[str, Path]:
+    """run.csv and run.rrd in ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"csv": out / "run.csv", "rrd": out / "run.rrd"}
+    np.savetxt(paths["csv"], result.data, delimiter=",", header=",".join(COLUMNS),
+               comments="", fmt="%.9g")
+    col = result.column
+    save_columns(paths["rrd"], f"{result.scenario.name}-{result.setting}", "plant_time",
+                 col("t"), {
+                     "plant/p78_mw": col("p78_mw"),
+                     "plant/q78_mvar": col("q78_mvar"),
+                     "plant/upfc_line_mw": col("p_line_mw"),
+                     "plant/v7_pu": col("v7_pu"),
+                     "plant/v_dc_pu": col("v_dc_pu"),
+                     "plant/m_se": np.column_stack([col("m_se"), col("delta_m_se")]),
+                     "plant/speeds": result.data[:, 11:15],
+                     "controller/alpha": col("alpha"),
+                 }, names={"plant/m_se": ["m_se", "delta m_se (u)"],
+                           "plant/speeds": ["G1", "G2", "G3", "G4"]})
+    return paths
