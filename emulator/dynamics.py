@@ -235,7 +235,8 @@ def evaluate(x: np.ndarray, gpar: np.ndarray, upar: np.ndarray, Zc: np.ndarray,
     alg[A_DSH] = setting[3]
     alg[A_PSE] = p_se
     alg[A_PSH] = p_sh
-    alg[A_U] = setting[0] - setting[4]  # the add-on input that the limits let through
+    # the add-on input that the modulation limits let through
+    alg[A_U] = setting[0] - _clip(setting[4], upar[P_MSE_MIN], upar[P_MSE_MAX])
 
 
 @njit(cache=True, nogil=True)

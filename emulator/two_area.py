@@ -17,6 +17,7 @@ from emulator.network import (
     S_BASE_MVA,
     SERIES_NODE,
     Network,
+    NetworkDataError,
     admittance_matrix,
     kundur_network,
 )
@@ -165,10 +166,10 @@ def operating_point(condition: Condition, upfc: UpfcModel) -> tuple[PowerFlowRes
     p_shunt = 0.0
     results = []
     for _ in range(30):
-        net = kundur_network(condition.tie_km, x_series=upfc.x_se, area1_mw=area1[-1])
         try:
+            net = kundur_network(condition.tie_km, x_series=upfc.x_se, area1_mw=area1[-1])
             pf = solve_power_flow(net, injection=_upfc_injection(net, upfc, p_shunt))
-        except PowerFlowError as exc:
+        except (PowerFlowError, NetworkDataError) as exc:
             raise PowerFlowError(
                 f"condition {condition.name} (P78 = {condition.p78_mw} MW over "
                 f"{condition.tie_km} km): {exc}") from None

@@ -101,6 +101,8 @@ def summarise(result: SimulationResult, n_planned: int, ctl) -> dict:
     first = (t >= 1.5) & (t < 6.5)
     swing_first = float(np.ptp(p78[first])) if first.any() else float("nan")
     swing_last = float(np.ptp(p78[last]))
+    windows = [float(np.ptp(p78[(t >= a) & (t < a + 5.0)]))
+               for a in np.arange(1.5, t[-1] - 4.999, 5.0)]
     summary = {
         "scenario": result.scenario.name,
         "controller": result.setting,
@@ -114,6 +116,7 @@ def summarise(result: SimulationResult, n_planned: int, ctl) -> dict:
         "p78_final_mw": float(p78[-1]),
         "p78_swing_first_5s_mw": swing_first,
         "p78_swing_last_5s_mw": swing_last,
+        "p78_swing_by_5s_window_mw": windows,
         "max_speed_deviation": float(np.max(np.abs(result.data[:, 11:15] - 1.0))),
         "max_abs_delta_m_se": float(np.max(np.abs(result.column("delta_m_se")))),
     }

@@ -1,0 +1,207 @@
+"""The two-area plant: steady state, modes, Table I runs, convergence, bad input."""
+
+import json
+
+import numpy as np
+import pytest
+from numba import njit
+from numba.core.runtime import _nrt_python, rtsys
+
+from emulator import dynamics as dyn
+from emulator.modes import electromechanical_modes, jacobian
+from emulator.power_flow import PowerFlowError
+from emulator.scenarios import (
+    CONDITIONS,
+    TABLE_I,
+    ScenarioError,
+    builtin,
+    load_scenario,
+    parse_scenario,
+)
+from emulator.two_area import Condition, TwoAreaPlant
+from tools.simulate import simulate
+
+
+@pytest.mark.parametrize("condition, setting", [
+    (None, "none"), *((c, s) for c in CONDITIONS for s in ("none", "pi"))])
+def test_flat_start_drifts_less_than_1e6(condition, setting):
+    plant = TwoAreaPlant(None if condition is None else CONDITIONS[condition], setting)
+    for _ in range(10_000):  # 10 s at 1 ms
+        plant.step()
+    assert np.max(np.abs(plant.x - plant.x0)) < 1e-6
+
+
+def test_textbook_modes():
+    plant = TwoAreaPlant()
+    names = [g.name for g in plant.network.generators]
+    modes = electromechanical_modes(jacobian(plant.f, plant.x0), names)
+    inter = [m for m in modes if (set(m.participants) & {"G1", "G2"}
+             and set(m.participants) & {"G3", "G4"}) or 0.4 <= m.freq_hz <= 0.7]
+    local = [m for m in modes if m not in inter]
+    assert len(inter) == 1 and 0.4 <= inter[0].freq_hz <= 0.7
+    assert len(local) == 2 and all(0.9 <= m.freq_hz <= 1.3 for m in local)
+    assert {frozenset(m.participants) for m in local} == {frozenset({"G1", "G2"}),
+                                                          frozenset({"G3", "G4"})}
+
+
+@pytest.fixture(scope="module")
+def table_i_runs():
+    return {(name, setting): simulate(builtin(name), setting, duration=20.0).summary
+            for name in TABLE_I for setting in ("none", "pi", "pi+st")}
+
+
+@pytest.mark.parametrize("name", TABLE_I)
+def test_every_table_i_run_completes(table_i_runs, name):
+    for setting in ("none", "pi", "pi+st"):
+        summary = table_i_runs[(name, setting)]
+        assert summary["completed"], (name, setting)
+        assert summary["steps"] == 20_000
+
+
+@pytest.mark.parametrize("name", TABLE_I)
+def test_pi_returns_to_a_steady_operating_point(table_i_runs, name):
+    s = table_i_runs[(name, "pi")]
+    windows = s["p78_swing_by_5s_window_mw"]  # peak-to-peak P78 in 1.5-6.5 s, 6.5-11.5 s, ...
+    assert len(windows) == 3
+    assert windows[0] > windows[1] > windows[2]
+    assert windows[2] <= 0.25 * windows[0]
+    assert abs(s["p78_final_mw"] - s["p78_initial_mw"]) < 2.0
+    assert s["max_speed_deviation"] < 0.01
+
+
+def test_add_on_stays_within_its_limits(table_i_runs):
+    for name in TABLE_I:
+        assert table_i_runs[(name, "pi+st")]["max_abs_delta_m_se"] <= 0.55 + 1e-12
+        assert table_i_runs[(name, "pi")]["max_abs_delta_m_se"] == 0.0
+
+
+def test_time_step_convergence():
+    """dt = 1 ms and dt / 4 agree on the tie-line power within 0.1 MW through a fault."""
+    scenario = builtin("I-A")
+    coarse = simulate(scenario, "pi", dt=1e-3, duration=4.0)
+    fine = simulate(scenario, "pi", dt=2.5e-4, duration=4.0)
+    np.testing.assert_allclose(coarse.column("t"), fine.column("t")[::4], atol=1e-9)
+    assert np.max(np.abs(coarse.column("p78_mw") - fine.column("p78_mw")[::4])) < 0.1
+
+
+def test_faults_are_ordered_by_severity():
+    """The positive-sequence fault shunts: 3ph > LLG > LL > SLG in depth of voltage dip."""
+    dips = {}
+    for kind in ("3ph", "llg", "ll", "slg"):
+        scenario = parse_scenario({"condition": "I", "events": [
+            {"kind": "fault", "type": kind, "bus": 8, "start_s": 0.1, "cycles": 3}],
+            "duration_s": 0.2})
+        run = simulate(scenario, "pi")
+        dips[kind] = float(np.min(run.column("v7_pu")))
+    assert dips["3ph"] < dips["llg"] < dips["ll"] < dips["slg"] < 0.93
+
+
+def test_line_opening_moves_the_flow_to_the_other_circuit():
+    run = simulate(builtin("IV-G"), "none", duration=1.2)
+    t = run.column("t")
+    during = (t > 1.01) & (t < 1.06)
+    before = t < 1.0
+    line = run.column("p_line_mw")
+    # circuit b carries nothing: P78 is circuit a's flow plus the series converter's power
+    assert np.all(np.abs(run.column("p78_mw")[during] - line[during]) < 3.0)
+    assert np.mean(line[during]) > np.mean(line[before]) + 20.0
+
+
+def test_measurement_vector_is_named():
+    plant = TwoAreaPlant(CONDITIONS["II"], "pi")
+    values = plant.measurement()
+    assert len(values) == len(plant.measurement_names)
+    measured = dict(zip(plant.measurement_names, values, strict=True))
+    assert measured["p78"] * 100 == pytest.approx(300.0, abs=1e-3)
+    assert measured["m_se"] == pytest.approx(0.475, abs=1e-9)
+    assert measured["v_dc"] == 1.0
+
+
+@njit
+def _steps(n, x, dt, gpar, upar, Zc, rows, bpar, work, e_sys, v_bus, setting, alg, alg0):
+    for _ in range(n):
+        dyn.rk4_step(x, dt, gpar, upar, Zc, rows, bpar, 0.0, work, e_sys, v_bus, setting,
+                     alg, alg0)
+
+
+def test_step_kernel_does_not_allocate():
+    """The NRT allocation count of 1 and of 201 steps inside one compiled loop is the same."""
+    plant = TwoAreaPlant(CONDITIONS["I"], "pi")
+    args = (plant.x, plant.dt, plant.gpar, plant.upar, plant.Zc, plant.rows, plant.bpar,
+            plant._work, plant._e_sys, plant.v_bus, plant._setting, plant._alg, plant.alg)
+    _steps(1, *args)
+    _nrt_python.memsys_enable_stats()
+    try:
+        before = rtsys.get_allocation_stats().alloc
+        _steps(1, *args)
+        one = rtsys.get_allocation_stats().alloc - before
+        before = rtsys.get_allocation_stats().alloc
+        _steps(201, *args)
+        many = rtsys.get_allocation_stats().alloc - before
+    finally:
+        _nrt_python.memsys_disable_stats()
+    assert many == one
+    # and the check can fail: a kernel that allocates per call is caught by the same count
+    _nrt_python.memsys_enable_stats()
+    try:
+        before = rtsys.get_allocation_stats().alloc
+        _allocating(201)
+        assert rtsys.get_allocation_stats().alloc - before >= 201
+    finally:
+        _nrt_python.memsys_disable_stats()
+
+
+@njit
+def _allocating(n):
+    total = 0.0
+    for k in range(n):
+        total += np.zeros(3)[0] + k
+    return total
+
+
+@pytest.mark.parametrize("spec, message", [
+    ({"condition": "V"}, "unknown operating condition 'V'"),
+    ({"condition": {"p78_mw": 300}}, "missing field 'tie_km'"),
+    ({"condition": {"p78_mw": 300, "tie_km": -1}}, "'tie_km' must be positive"),
+    ({"condition": "I", "events": [{"kind": "fault", "type": "slg", "bus": 42,
+                                    "start_s": 1, "cycles": 4}]}, "bus 42 does not exist"),
+    ({"condition": "I", "events": [{"kind": "fault", "type": "slg", "bus": 8,
+                                    "start_s": 30, "cycles": 4}]}, "not before the end"),
+    ({"condition": "I", "events": [{"kind": "fault", "type": "slg", "bus": 8, "start_s": 1,
+                                    "cycles": 4, "impedance_pu": [-0.1, 0]}]},
+     "fault impedance must not be negative"),
+    ({"condition": "I", "events": [{"kind": "fault", "type": "xyz", "bus": 8,
+                                    "start_s": 1, "cycles": 4}]}, "field 'type' must be one of"),
+    ({"condition": "I", "events": [{"kind": "fault", "type": "slg", "bus": 8,
+                                    "start_s": 1}]}, "missing field 'cycles'"),
+    ({"condition": "I", "wobble": 1}, "unknown scenario fields"),
+])
+def test_bad_scenarios_name_the_field(spec, message):
+    with pytest.raises(ScenarioError, match=message):
+        parse_scenario({"duration_s": 20, **spec})
+
+
+def test_unknown_scenario_name():
+    with pytest.raises(ScenarioError, match="unknown scenario 'I-Z'"):
+        builtin("I-Z")
+
+
+def test_scenario_file_round_trip(tmp_path):
+    path = tmp_path / "mine.json"
+    path.write_text(json.dumps({"name": "mine", "condition": {"p78_mw": 350, "tie_km": 250},
+                                "events": [{"kind": "fault", "type": "ll", "bus": 12,
+                                            "start_s": 0.5, "cycles": 4}],
+                                "duration_s": 2}))
+    scenario = load_scenario(str(path))
+    assert scenario.condition.p78_mw == 350 and scenario.events[0].bus == 12
+    run = simulate(scenario, "pi")
+    assert run.summary["completed"]
+    assert run.summary["p78_initial_mw"] == pytest.approx(350, abs=0.01)
+    (tmp_path / "broken.json").write_text("{not json")
+    with pytest.raises(ScenarioError, match="not valid JSON"):
+        load_scenario(str(tmp_path / "broken.json"))
+
+
+def test_infeasible_condition_is_a_clear_error():
+    with pytest.raises(PowerFlowError, match="condition X"):
+        TwoAreaPlant(Condition("X", 900.0, 800.0), "pi")
