@@ -25,7 +25,7 @@ demo: $(STAMP)
 	$(BIN)/upfc-hil siso --duration 60 --seed 1 --out runs/demo
 
 bench: $(STAMP)
-	$(BIN)/upfc-hil bench --out runs/bench/controller.json
+	$(BIN)/upfc-hil bench --out runs/bench/bench.json
 
 clean:
 	rm -rf $(VENV) .numba_cache runs .pytest_cache

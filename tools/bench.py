@@ -1,13 +1,18 @@
-"""Controller cost benchmark: per-call percentiles, numba against plain numpy, in one run.
+"""Benchmarks (JSON): controller and plant step costs, batch-run speed, JIT start-up.
 
-The trace is the paper's SISO test (60 s, seed 1) recorded once in closed loop; every timed
-variant replays it, so all of them see the same data. Timing is wall clock per call
-(``perf_counter_ns``) after warm-up, with the garbage collector frozen and off.
+Controller: the paper's SISO test (60 s, seed 1) recorded once in closed loop; every timed
+variant replays it, so all see the same data, and the plain-numpy version of the same step is
+timed in the same run. Plant: the two-area system with the UPFC at dt = 1 ms. Timing is wall
+clock per call (``perf_counter_ns``) after warm-up, with the garbage collector frozen and off.
+JIT: fresh processes against an empty and then a filled numba cache.
 """
 
 import gc
 import os
 import platform
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -15,11 +20,26 @@ import numpy as np
 from controller import SelfTuningController
 from controller.identifier import BETA_MODES, crls_update, fill_regressor
 from controller.pole_shift import TIE_BREAKS, pole_shift_control
+from emulator.scenarios import builtin
 from tools.numpy_reference import NumpySelfTuning
+from tools.simulate import make_plant, simulate
 from tools.siso import SisoCase, run_siso
 
 TARGET_P99_US = 20.0
 """Issue 2's target for one controller step on this 2-core machine."""
+PLANT_TARGET_MEDIAN_US = 10.0
+"""Issue 3's target for one plant step at dt = 1 ms (>= 100x headroom for real time)."""
+BATCH_TARGET_S = 0.5
+"""Issue 3's target for 20 s of I-A with pi+st in batch, after JIT warm-up."""
+JIT_TARGET_COLD_S = 60.0
+JIT_TARGET_WARM_S = 3.0
+_JIT_PROBE = (
+    "import time; t = time.perf_counter()\n"
+    "from emulator.scenarios import builtin\n"
+    "from tools.simulate import simulate\n"
+    "simulate(builtin('I-A'), 'pi+st', duration=0.1)\n"
+    "print(time.perf_counter() - t)\n"
+)
 
 
 def _percentiles(ns: np.ndarray) -> dict:
@@ -110,7 +130,58 @@ def _numpy_step(trace, params: dict, n: int) -> np.ndarray:
     return _time_calls(lambda k: ref.step(trace.y[k], trace.y_ref[k]), n)
 
 
-def run_bench(repeats: int = 5) -> dict:
+def plant_bench(repeats: int = 5) -> dict:
+    """Plant step cost at dt = 1 ms (I-A, pi, through a fault) and the 20 s batch run."""
+    scenario = builtin("I-A")
+    plant = make_plant(scenario, "pi")
+    n = round(scenario.duration_s / plant.dt)
+    plant.step()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        steps = []
+        for _ in range(repeats):
+            plant.reset()
+            steps.append(_time_calls(lambda _k: plant.step(), n))
+        batch = [simulate(scenario, "pi+st").summary["wall_s"] for _ in range(repeats)]
+    finally:
+        gc.enable()
+        gc.unfreeze()
+    result = {"scenario": "I-A", "dt_s": plant.dt, "step": _percentiles(np.concatenate(steps)),
+              "batch_20s_pi_st_wall_s": {"min": min(batch), "median": float(np.median(batch)),
+                                         "max": max(batch)},
+              "target_step_median_us": PLANT_TARGET_MEDIAN_US, "target_batch_s": BATCH_TARGET_S}
+    result["step_median_within_target"] = result["step"]["p50_us"] <= PLANT_TARGET_MEDIAN_US
+    result["batch_within_target"] = float(np.median(batch)) <= BATCH_TARGET_S
+    return result
+
+
+def jit_bench() -> dict:
+    """Start-up of a fresh process that runs I-A with pi+st: empty cache, then filled."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        times = []
+        for _ in range(2):
+            done = subprocess.run([sys.executable, "-c", _JIT_PROBE], env=env, check=True,
+                                  capture_output=True, text=True, timeout=600)
+            times.append(float(done.stdout.strip().splitlines()[-1]))
+    return {"cold_s": times[0], "warm_s": times[1], "target_cold_s": JIT_TARGET_COLD_S,
+            "target_warm_s": JIT_TARGET_WARM_S,
+            "within_target": times[0] <= JIT_TARGET_COLD_S and times[1] <= JIT_TARGET_WARM_S}
+
+
+def run_bench(repeats: int = 5, jit: bool = True) -> dict:
+    """Everything: controller, plant, and (unless ``jit`` is False) JIT start-up."""
+    result = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
+                          "processor": platform.machine()},
+              "controller": controller_bench(repeats), "plant": plant_bench(repeats)}
+    if jit:
+        result["jit"] = jit_bench()
+    return result
+
+
+def controller_bench(repeats: int = 5) -> dict:
     """Time the controller step and its two halves; JSON-ready result."""
     case = SisoCase()
     params = {"na": 3, "nb": 3, "u_min": -case.u_limit, "u_max": case.u_limit,
@@ -132,10 +203,7 @@ def run_bench(repeats: int = 5) -> dict:
         gc.enable()
         gc.unfreeze()
     result = {
-        "benchmark": "controller_step",
         "trace": "SISO plant (21), 60 s at Ts = 20 ms, seed 1, closed loop",
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
-                    "processor": platform.machine()},
         "step": _percentiles(step),
         "identifier": _percentiles(ident),
         "pole_shift": _percentiles(shift),

@@ -80,10 +80,60 @@ def _cmd_siso(args: argparse.Namespace) -> int:
     return 0 if run.summary["stable"] else 1
 
 
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from emulator.scenarios import load_scenario
+    from tools.simulate import simulate, write_outputs
+
+    scenario = load_scenario(args.scenario)
+    result = simulate(scenario, args.controller, dt=args.dt, duration=args.duration)
+    paths = write_outputs(result, _writable_dir(args.out)) if args.out else {}
+    summary = {**result.summary, "outputs": {k: str(v) for k, v in paths.items()}}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"{scenario.name} with {args.controller}: {summary['steps']} steps of "
+              f"{args.dt * 1e3:g} ms in {summary['wall_s']:.3f} s "
+              f"({summary['real_time_factor']:.0f}x real time)")
+        for key in ("completed", "p78_initial_mw", "p78_final_mw", "p78_swing_first_5s_mw",
+                    "p78_swing_last_5s_mw", "max_speed_deviation", "max_abs_delta_m_se"):
+            value = summary[key]
+            print(f"  {key:<26} {value:.4g}" if isinstance(value, float)
+                  else f"  {key:<26} {value}")
+        if paths:
+            print("wrote " + ", ".join(str(p) for p in paths.values()))
+    return 0 if result.summary["completed"] else 1
+
+
+def _cmd_modes(args: argparse.Namespace) -> int:
+    from emulator.modes import electromechanical_modes, jacobian
+    from emulator.scenarios import CONDITIONS
+    from emulator.two_area import TwoAreaPlant
+
+    if args.condition == "textbook":
+        plant = TwoAreaPlant(None, "none")
+        args.controller = "none (no UPFC)"
+    elif args.condition in CONDITIONS:
+        plant = TwoAreaPlant(CONDITIONS[args.condition], args.controller)
+    else:
+        raise ValueError(f"unknown condition {args.condition!r}: use textbook or one of "
+                         f"{', '.join(CONDITIONS)}")
+    names = [g.name for g in plant.network.generators]
+    modes = electromechanical_modes(jacobian(plant.f, plant.x0), names)
+    if args.json:
+        print(json.dumps({"condition": args.condition, "controller": args.controller,
+                          "modes": [m.as_dict() for m in modes]}, indent=2))
+        return 0
+    print(f"electromechanical modes, {args.condition}, controller {args.controller}")
+    print(f"  {'freq (Hz)':>9}  {'damping (%)':>11}  participants")
+    for m in modes:
+        print(f"  {m.freq_hz:9.3f}  {100 * m.damping_ratio:11.2f}  {', '.join(m.participants)}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from tools.bench import run_bench
 
-    result = run_bench(repeats=args.repeats)
+    result = run_bench(repeats=args.repeats, jit=not args.no_jit)
     text = json.dumps(result, indent=2) + "\n"
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -110,10 +160,29 @@ def build_parser() -> argparse.ArgumentParser:
     siso.add_argument("--out", type=Path, default=Path("runs/siso"), help="output folder")
     siso.set_defaults(func=_cmd_siso)
 
-    bench = sub.add_parser("bench", help="controller step cost, numba vs plain numpy (JSON)")
+    simulate = sub.add_parser("simulate", help="batch run of a scenario (I-A ... IV-G, "
+                              "textbook, or a JSON file), faster than real time")
+    simulate.add_argument("scenario", help="I-A ... IV-G, textbook, or a scenario .json file")
+    simulate.add_argument("--controller", choices=("none", "pi", "pi+st"), default="pi")
+    simulate.add_argument("--duration", type=_positive_float,
+                          help="seconds (default: the scenario's, 20)")
+    simulate.add_argument("--dt", type=_positive_float, default=1e-3, help="step (0.001 s)")
+    simulate.add_argument("--out", type=Path, help="write run.csv and run.rrd here")
+    simulate.add_argument("--json", action="store_true", help="print the summary as JSON")
+    simulate.set_defaults(func=_cmd_simulate)
+
+    modes = sub.add_parser("modes", help="electromechanical modes of the linearised plant")
+    modes.add_argument("condition", help="textbook, I, II, III or IV")
+    modes.add_argument("--controller", choices=("none", "pi"), default="pi")
+    modes.add_argument("--json", action="store_true", help="print the modes as JSON")
+    modes.set_defaults(func=_cmd_modes)
+
+    bench = sub.add_parser("bench", help="controller and plant costs, JIT start-up (JSON)")
     bench.add_argument("--repeats", type=_positive_int, default=5,
                        help="passes over the 60 s SISO trace (5)")
     bench.add_argument("--out", type=Path, help="also write the JSON here")
+    bench.add_argument("--no-jit", action="store_true",
+                       help="skip the cold/warm JIT start-up measurement (~1 min)")
     bench.set_defaults(func=_cmd_bench)
     return parser
 
@@ -122,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except ValueError as exc:
+    except (ValueError, RuntimeError) as exc:
         print(f"upfc-hil: {exc}", file=sys.stderr)
         return 2
 

@@ -63,6 +63,7 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
     vdc_row = plant.x.size - dyn.N_UPFC + dyn.U_VDC
     alg = plant.alg
     alpha = np.nan
+    _warm_up(plant, ctl is not None)
     started = time.perf_counter()
     for k in range(n):
         if ctl is not None and k % every == 0:
@@ -91,6 +92,15 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
     result = SimulationResult(scenario, setting, dt, data, wall, {})
     result.summary = summarise(result, n, ctl)
     return result
+
+
+def _warm_up(plant: TwoAreaPlant, with_controller: bool) -> None:
+    """Load (or compile) every kernel the loop calls, so wall_s times the loop alone."""
+    plant.step()
+    plant.measurement()
+    plant.reset()
+    if with_controller:
+        SelfTuningController().step(0.0)
 
 
 def summarise(result: SimulationResult, n_planned: int, ctl) -> dict:
