@@ -3,8 +3,9 @@
 Positive-sequence phasor model, per unit (machines on their own base, network on 100 MVA):
 
 - machines: 6th-order subtransient d-q model (Anderson & Fouad; Sauer & Pai's two-axis model
-  with one damper per axis). Table III has x''d = x''q, so each stator is a constant Norton
-  admittance and the network with constant-impedance loads is one constant matrix per topology;
+  with one damper per axis), optional d-axis saturation (``saturation``). Table III has
+  x''d = x''q, so each stator is a constant Norton admittance and the network with
+  constant-impedance loads is one constant matrix per topology;
 - IEEE ST1A static exciter: transducer lag TR, lead-lag TC/TB, gain KA, output limits;
 - GE mechanical-hydraulic governor (speed relay T1, gate servo T3, droop R) driving a
   tandem-compound single-reheat steam turbine (IEEE 1973 committee report: steam chest T4,
@@ -40,8 +41,8 @@ UPFC_STATE_NAMES = ("v_dc", "p_meas", "q_meas", "v7_meas", "x_p", "x_q", "x_v", 
 # machine parameter columns
 (G_RA, G_XD, G_XQ, G_XD1, G_XQ1, G_X2, G_TD01, G_TQ01, G_TD02, G_TQ02, G_H, G_D,
  G_TR, G_TC, G_TB, G_KA, G_EMAX, G_EMIN, G_R, G_T1, G_T3, G_K2, G_K3, G_K4, G_T4, G_T5,
- G_T6, G_VREF, G_PREF, G_BASE) = range(30)
-N_GPAR = 30
+ G_T6, G_VREF, G_PREF, G_BASE, G_ASAT, G_BSAT, G_PSIT1, G_XL) = range(34)
+N_GPAR = 34
 
 # UPFC parameters
 (P_PRESENT, P_SERIES_ON, P_SHUNT_ON, P_XSE, P_XSH, P_KSE, P_KSH, P_HDC, P_GLOSS, P_PREF,
@@ -68,6 +69,20 @@ ALG_NAMES = ("p78", "q78", "p_line", "q_line", "v7", "m_se", "delta_se", "m_sh",
 @njit(cache=True, nogil=True)
 def _clip(value, lo, hi):
     return min(max(value, lo), hi)
+
+
+@njit(cache=True, nogil=True)
+def saturation(p: np.ndarray, v: complex, i_mach: complex) -> float:
+    """Extra field excitation psi_I = A_sat exp(B_sat (psi_at - psi_T1)) on the d axis.
+
+    psi_at is the air-gap voltage behind the leakage reactance x_l (Kundur 1994, 3.8). The
+    exponential is used for every psi_at (no knee at psi_T1), so f stays smooth; A_sat = 0
+    switches saturation off.
+    """
+    if p[G_ASAT] == 0.0:
+        return 0.0
+    psi_at = abs(v + complex(p[G_RA], p[G_XL]) * i_mach)
+    return p[G_ASAT] * np.exp(p[G_BSAT] * (psi_at - p[G_PSIT1]))
 
 
 @njit(cache=True, nogil=True)
@@ -99,30 +114,9 @@ def converter_settings(x: np.ndarray, upar: np.ndarray, u: float, out: np.ndarra
 
 
 @njit(cache=True, nogil=True)
-def solve_network(x: np.ndarray, gpar: np.ndarray, upar: np.ndarray, Zc: np.ndarray,
-                  rows: np.ndarray, setting: np.ndarray, e_sys: np.ndarray,
-                  v_bus: np.ndarray) -> complex:
-    """Bus voltages for the present state and converter settings; returns the series voltage.
-
-    V = Zc I with I the machines' Norton currents, the shunt converter's V_sh / (j x_sh) at bus
-    7 and the series converter's -+ V_se / (j x_se) at bus 7 and its line node. Both converter
-    voltages are rho V7 / |V7| (rho fixed by m, delta, v_dc), so V7 = A + w V7 / |V7| with A
-    from the machines alone and w = sum of rho times the Z couplings. Its solution is
-    |V7| = Re w + sqrt(|A|^2 - (Im w)^2), V7 = A |V7| / (|V7| - w): exact, no iteration.
-    """
+def _add_upfc(x, gpar, upar, Zc, rows, setting, v_bus):
+    """Add the converters' response to v_bus (which holds every other injection's)."""
     n_gen = gpar.shape[0]
-    n_bus = v_bus.shape[0]
-    for i in range(n_bus):
-        v_bus[i] = 0.0
-    for k in range(n_gen):
-        o = k * N_STATES
-        e = complex(x[o + ED2], x[o + EQ2]) * np.exp(1j * (x[o + DELTA] - 0.5 * np.pi))
-        e_sys[k] = e
-        i_norton = e * gpar[k, G_BASE] / complex(gpar[k, G_RA], gpar[k, G_X2])
-        for i in range(n_bus):
-            v_bus[i] += Zc[i, k] * i_norton
-    if upar[P_PRESENT] == 0.0:
-        return 0.0
     base = x.shape[0] - N_UPFC
     v_dc = x[base + U_VDC]
     rho_se = setting[0] * upar[P_KSE] * v_dc * np.exp(1j * setting[1])
@@ -130,27 +124,84 @@ def solve_network(x: np.ndarray, gpar: np.ndarray, upar: np.ndarray, Zc: np.ndar
     c_sh = n_gen  # column: unit injection at bus 7
     c_se = n_gen + 1  # column: unit injection at the series node
     r7 = rows[R_BUS7]
-    y_se = 1.0 / complex(0.0, upar[P_XSE])
-    y_sh = 1.0 / complex(0.0, upar[P_XSH])
     # per unit of V7/|V7|: the bus-vector response to each converter
-    g_se = rho_se * y_se
-    g_sh = rho_sh * y_sh
+    g_se = rho_se / complex(0.0, upar[P_XSE])
+    g_sh = rho_sh / complex(0.0, upar[P_XSH])
     w = Zc[r7, c_sh] * g_sh + (Zc[r7, c_se] - Zc[r7, c_sh]) * g_se
     a = v_bus[r7]
-    disc = abs(a) ** 2 - w.imag ** 2
-    mag = w.real + np.sqrt(max(disc, 0.0))
+    mag = w.real + np.sqrt(max(abs(a) ** 2 - w.imag ** 2, 0.0))
     if not mag > 1e-6:
         mag = 1e-6
     unit = a / (mag - w)  # V7 / |V7|
-    for i in range(n_bus):
+    for i in range(v_bus.shape[0]):
         v_bus[i] += (Zc[i, c_sh] * g_sh + (Zc[i, c_se] - Zc[i, c_sh]) * g_se) * unit
     return rho_se * unit
 
 
 @njit(cache=True, nogil=True)
+def solve_network(x: np.ndarray, gpar: np.ndarray, upar: np.ndarray, Zc: np.ndarray,
+                  rows: np.ndarray, lpar: np.ndarray, setting: np.ndarray, cwork: np.ndarray,
+                  v_bus: np.ndarray) -> complex:
+    """Bus voltages for the present state and converter settings; returns the series voltage.
+
+    V = Zc I with I the machines' Norton currents, the shunt converter's V_sh / (j x_sh) at bus
+    7, the series converter's -+ V_se / (j x_se) at bus 7 and its line node, and the
+    constant-current part of the loads. Both converter voltages are rho V7 / |V7| (rho fixed
+    by m, delta, v_dc), so V7 = A + w V7 / |V7| with A from every other injection and w the sum
+    of rho times the Z couplings: |V7| = Re w + sqrt(|A|^2 - (Im w)^2), V7 = A |V7| / (|V7| - w),
+    exact. Constant-current loads (I = i0 V/|V| drawn at their buses; ``lpar`` rows
+    [bus row, Zc column, i0]) make A depend on the load-bus angles: a fixed-point iteration
+    on those angles, started from the machines-only solution, converges to 1e-14.
+    ``cwork`` (complex) holds E'' of each machine first (read by ``evaluate``), then scratch.
+    """
+    n_gen = gpar.shape[0]
+    n_bus = v_bus.shape[0]
+    n_loads = lpar.shape[0]
+    for i in range(n_bus):
+        v_bus[i] = 0.0
+    for k in range(n_gen):
+        o = k * N_STATES
+        e = complex(x[o + ED2], x[o + EQ2]) * np.exp(1j * (x[o + DELTA] - 0.5 * np.pi))
+        cwork[k] = e
+        i_norton = e * gpar[k, G_BASE] / complex(gpar[k, G_RA], gpar[k, G_X2])
+        for i in range(n_bus):
+            v_bus[i] += Zc[i, k] * i_norton
+    present = upar[P_PRESENT] != 0.0
+    if n_loads == 0:
+        return _add_upfc(x, gpar, upar, Zc, rows, setting, v_bus) if present else 0.0
+    v_machines = cwork[n_gen : n_gen + n_bus]
+    units = cwork[n_gen + n_bus : n_gen + n_bus + n_loads]
+    for i in range(n_bus):
+        v_machines[i] = v_bus[i]
+    for k in range(n_loads):
+        v = v_bus[int(lpar[k, 0])]
+        units[k] = v / abs(v)
+    v_se = 0.0j
+    for _ in range(100):
+        for i in range(n_bus):
+            v_bus[i] = v_machines[i]
+        for k in range(n_loads):
+            col = int(lpar[k, 1])
+            draw = -lpar[k, 2] * units[k]
+            for i in range(n_bus):
+                v_bus[i] += Zc[i, col] * draw
+        if present:
+            v_se = _add_upfc(x, gpar, upar, Zc, rows, setting, v_bus)
+        change = 0.0
+        for k in range(n_loads):
+            v = v_bus[int(lpar[k, 0])]
+            new = v / abs(v)
+            change = max(change, abs(new - units[k]))
+            units[k] = new
+        if change < 1e-14:
+            break
+    return v_se
+
+
+@njit(cache=True, nogil=True)
 def evaluate(x: np.ndarray, gpar: np.ndarray, upar: np.ndarray, Zc: np.ndarray,
-             rows: np.ndarray, bpar: np.ndarray, u: float, dx: np.ndarray,
-             e_sys: np.ndarray, v_bus: np.ndarray, setting: np.ndarray,
+             rows: np.ndarray, bpar: np.ndarray, lpar: np.ndarray, u: float, dx: np.ndarray,
+             cwork: np.ndarray, v_bus: np.ndarray, setting: np.ndarray,
              alg: np.ndarray) -> None:
     """dx = f(x, u) with the network solved; ``alg`` receives the outputs named in ALG_NAMES.
 
@@ -158,13 +209,13 @@ def evaluate(x: np.ndarray, gpar: np.ndarray, upar: np.ndarray, Zc: np.ndarray,
     the bus vector; ``setting`` is a 5-float scratch for the converter settings.
     """
     converter_settings(x, upar, u, setting)
-    v_se = solve_network(x, gpar, upar, Zc, rows, setting, e_sys, v_bus)
+    v_se = solve_network(x, gpar, upar, Zc, rows, lpar, setting, cwork, v_bus)
     n_gen = gpar.shape[0]
     for k in range(n_gen):
         o = k * N_STATES
         p = gpar[k]
         v = v_bus[rows[4 + k]]
-        i_mach = (e_sys[k] - v) / complex(p[G_RA], p[G_X2])
+        i_mach = (cwork[k] - v) / complex(p[G_RA], p[G_X2])
         i_dq = i_mach * np.exp(-1j * (x[o + DELTA] - 0.5 * np.pi))
         i_d = i_dq.real
         i_q = i_dq.imag
@@ -177,7 +228,8 @@ def evaluate(x: np.ndarray, gpar: np.ndarray, upar: np.ndarray, Zc: np.ndarray,
         dx[o + DELTA] = OMEGA_BASE * (x[o + OMEGA] - 1.0)
         tm = x[o + Z1] * p[G_K2] + x[o + Z2] * p[G_K3] + x[o + Z3] * p[G_K4]
         dx[o + OMEGA] = (tm - te - p[G_D] * (x[o + OMEGA] - 1.0)) / (2.0 * p[G_H])
-        dx[o + EQ1] = (efd - x[o + EQ1] - (p[G_XD] - p[G_XD1]) * i_d) / p[G_TD01]
+        dx[o + EQ1] = (efd - x[o + EQ1] - (p[G_XD] - p[G_XD1]) * i_d
+                       - saturation(p, v, i_mach)) / p[G_TD01]
         dx[o + ED1] = (-x[o + ED1] + (p[G_XQ] - p[G_XQ1]) * i_q) / p[G_TQ01]
         dx[o + EQ2] = (x[o + EQ1] - x[o + EQ2] - (p[G_XD1] - p[G_X2]) * i_d) / p[G_TD02]
         dx[o + ED2] = (x[o + ED1] - x[o + ED2] + (p[G_XQ1] - p[G_X2]) * i_q) / p[G_TQ02]
@@ -241,8 +293,8 @@ def evaluate(x: np.ndarray, gpar: np.ndarray, upar: np.ndarray, Zc: np.ndarray,
 
 @njit(cache=True, nogil=True)
 def rk4_step(x: np.ndarray, dt: float, gpar: np.ndarray, upar: np.ndarray, Zc: np.ndarray,
-             rows: np.ndarray, bpar: np.ndarray, u: float, work: np.ndarray,
-             e_sys: np.ndarray, v_bus: np.ndarray, setting: np.ndarray, alg: np.ndarray,
+             rows: np.ndarray, bpar: np.ndarray, lpar: np.ndarray, u: float, work: np.ndarray,
+             cwork: np.ndarray, v_bus: np.ndarray, setting: np.ndarray, alg: np.ndarray,
              alg_start: np.ndarray) -> None:
     """Advance x by dt (classical RK4, network solved at every stage) under input u.
 
@@ -255,17 +307,17 @@ def rk4_step(x: np.ndarray, dt: float, gpar: np.ndarray, upar: np.ndarray, Zc: n
     k3 = work[2]
     k4 = work[3]
     xs = work[4]
-    evaluate(x, gpar, upar, Zc, rows, bpar, u, k1, e_sys, v_bus, setting, alg)
+    evaluate(x, gpar, upar, Zc, rows, bpar, lpar, u, k1, cwork, v_bus, setting, alg)
     for i in range(alg.shape[0]):
         alg_start[i] = alg[i]
     for i in range(n):
         xs[i] = x[i] + 0.5 * dt * k1[i]
-    evaluate(xs, gpar, upar, Zc, rows, bpar, u, k2, e_sys, v_bus, setting, alg)
+    evaluate(xs, gpar, upar, Zc, rows, bpar, lpar, u, k2, cwork, v_bus, setting, alg)
     for i in range(n):
         xs[i] = x[i] + 0.5 * dt * k2[i]
-    evaluate(xs, gpar, upar, Zc, rows, bpar, u, k3, e_sys, v_bus, setting, alg)
+    evaluate(xs, gpar, upar, Zc, rows, bpar, lpar, u, k3, cwork, v_bus, setting, alg)
     for i in range(n):
         xs[i] = x[i] + dt * k3[i]
-    evaluate(xs, gpar, upar, Zc, rows, bpar, u, k4, e_sys, v_bus, setting, alg)
+    evaluate(xs, gpar, upar, Zc, rows, bpar, lpar, u, k4, cwork, v_bus, setting, alg)
     for i in range(n):
         x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])

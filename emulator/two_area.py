@@ -26,6 +26,9 @@ from emulator.power_flow import PowerFlowError, PowerFlowResult, solve_power_flo
 PAPER_INERTIA_S = {"G1": 6.5, "G2": 6.5, "G3": 6.15, "G4": 6.15}
 """Table III (the textbook has 6.175 for G3 and G4)."""
 
+LOAD_MODELS = ("impedance", "current-p")
+"""impedance: constant impedance (the paper); current-p: the textbook's constant-current P
+with constant-impedance Q."""
 SETTINGS = ("none", "pi", "pi+st")
 """none: series converter held at its initial injection; pi: the Fig. 2 PI controls;
 pi+st: PI plus the self-tuning add-on (composed by the driver, which feeds u)."""
@@ -62,6 +65,12 @@ class MachineModel:
     t4: float = 0.42
     t5: float = 4.25
     t6: float = 0.72
+    saturation: bool = False
+    """The textbook's exponential d-axis saturation (Asat, Bsat, psi_T1 below, x_l = 0.2)."""
+    a_sat: float = 0.015
+    b_sat: float = 9.6
+    psi_t1: float = 0.9
+    xl: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -188,11 +197,21 @@ def operating_point(condition: Condition, upfc: UpfcModel) -> tuple[PowerFlowRes
                          f"{condition.p78_mw} MW did not converge")
 
 
-def load_admittances(pf: PowerFlowResult) -> dict[int, complex]:
-    """Constant-impedance loads equal to the power-flow loads at the solved voltages."""
+def load_admittances(pf: PowerFlowResult, load_model: str = "impedance") -> dict[int, complex]:
+    """The impedance part of each load at the power-flow voltages (all of it by default; only
+    Q with ``current-p``, whose P is a constant current, see ``load_currents``)."""
     net = pf.network
-    return {bus: complex(net.load_p.get(bus, 0.0), -net.load_q.get(bus, 0.0))
+    p_share = 1.0 if load_model == "impedance" else 0.0
+    return {bus: complex(p_share * net.load_p.get(bus, 0.0), -net.load_q.get(bus, 0.0))
             / abs(pf.bus_voltage(bus)) ** 2 for bus in set(net.load_p) | set(net.load_q)}
+
+
+def load_currents(pf: PowerFlowResult, load_model: str) -> dict[int, float]:
+    """Constant-current magnitudes i0 = P0 / |V0| of the loads' P (``current-p`` only)."""
+    if load_model == "impedance":
+        return {}
+    net = pf.network
+    return {bus: p / abs(pf.bus_voltage(bus)) for bus, p in sorted(net.load_p.items())}
 
 
 class TwoAreaPlant:
@@ -202,11 +221,14 @@ class TwoAreaPlant:
     def __init__(self, condition: Condition | None = None, setting: str = "pi",
                  dt: float = 1e-3, events: tuple = (), machine: MachineModel | None = None,
                  upfc: UpfcModel | None = None, inertia_s: dict[str, float] | None = None,
-                 ) -> None:
+                 load_model: str = "impedance") -> None:
         if not (dt > 0.0 and np.isfinite(dt)):
             raise ValueError(f"dt must be a positive time step, got {dt}")
         if setting not in SETTINGS:
             raise ValueError(f"controller setting must be one of {SETTINGS}, got {setting!r}")
+        if load_model not in LOAD_MODELS:
+            raise ValueError(f"load model must be one of {LOAD_MODELS}, got {load_model!r}")
+        self.load_model = load_model
         self.condition = condition
         self.setting = setting
         self.dt = dt
@@ -228,6 +250,10 @@ class TwoAreaPlant:
         half_b = net.branch("L7_12b")
         self.bpar = np.array([line_a.series_admittance, line_a.b, half_b.series_admittance,
                               half_b.b], dtype=complex)
+        currents = load_currents(self.power_flow, load_model)
+        n_fixed = len(self.gen_rows) + 2
+        self.lpar = np.array([[net.index(bus), n_fixed + k, i0]
+                              for k, (bus, i0) in enumerate(currents.items())]).reshape(-1, 3)
         self.gpar, x_machines = self._machines()
         self.upar, x_upfc = self._upfc(p_se)
         self.x0 = np.concatenate([x_machines, x_upfc])
@@ -240,8 +266,9 @@ class TwoAreaPlant:
         self.time = 0.0
         self.u = 0.0
         self._work = np.zeros((5, n))
-        self._e_sys = np.zeros(len(self.gen_rows), dtype=complex)
         self.v_bus = np.zeros(len(net.buses), dtype=complex)
+        self._cwork = np.zeros(len(self.gen_rows) + len(net.buses) + len(self.lpar),
+                               dtype=complex)
         self._setting = np.zeros(5)
         self._alg = np.zeros(dyn.N_ALG)
         self.alg = np.zeros(dyn.N_ALG)
@@ -265,6 +292,8 @@ class TwoAreaPlant:
                 m.tr, m.tc, m.tb, m.ka, m.efd_max, m.efd_min]
             p[[dyn.G_R, dyn.G_T1, dyn.G_T3, dyn.G_K2, dyn.G_K3, dyn.G_K4, dyn.G_T4, dyn.G_T5,
                dyn.G_T6]] = [m.droop, m.t1, m.t3, m.k2, m.k3, m.k4, m.t4, m.t5, m.t6]
+            p[[dyn.G_ASAT, dyn.G_BSAT, dyn.G_PSIT1, dyn.G_XL]] = [
+                m.a_sat if m.saturation else 0.0, m.b_sat, m.psi_t1, m.xl]
             v = self.power_flow.bus_voltage(g.bus)
             i_mach = np.conj(self.power_flow.s_gen[g.name] / v) / base
             delta = float(np.angle(v + complex(m.ra, m.xq) * i_mach))
@@ -274,7 +303,7 @@ class TwoAreaPlant:
             ed2 = ed1 + (m.xq1 - m.x2) * i_q
             eq2 = (v * back).imag + m.ra * i_q + m.x2 * i_d
             eq1 = eq2 + (m.xd1 - m.x2) * i_d
-            efd = eq1 + (m.xd - m.xd1) * i_d
+            efd = eq1 + (m.xd - m.xd1) * i_d + dyn.saturation(p, v, i_mach)
             te = ed2 * i_d + eq2 * i_q
             o = k * dyn.N_STATES
             x0[[o + dyn.DELTA, o + dyn.OMEGA]] = [delta, 1.0]
@@ -319,14 +348,16 @@ class TwoAreaPlant:
                        isolated: list[int] | None = None) -> np.ndarray:
         """Z[:, injection nodes] of a topology: loads, machine and converter admittances in.
 
-        Columns: the generators, then bus 7 and the series node (the UPFC's injections).
+        Columns: the generators, bus 7 and the series node (the UPFC's injections), then the
+        constant-current load buses.
         A fault is a shunt admittance at ``fault_bus``.
         """
         Y = self._augmented(network, isolated)
         if fault_bus is not None:
             Y[network.index(fault_bus), network.index(fault_bus)] += fault_admittance
         out = SERIES_NODE if self.has_upfc else 7
-        columns = [*self.gen_rows, network.index(7), network.index(out)]
+        columns = [*self.gen_rows, network.index(7), network.index(out),
+                   *(int(row) for row in self.lpar[:, 0])]
         return np.ascontiguousarray(np.linalg.inv(Y)[:, columns])
 
     def _topology(self, event) -> tuple[np.ndarray, np.ndarray]:
@@ -362,7 +393,7 @@ class TwoAreaPlant:
 
     def _augmented(self, network: Network, isolated: list[int] | None = None) -> np.ndarray:
         Y = admittance_matrix(network)
-        for bus, y in load_admittances(self.power_flow).items():
+        for bus, y in load_admittances(self.power_flow, self.load_model).items():
             Y[network.index(bus), network.index(bus)] += y
         for k, row in enumerate(self.gen_rows):
             Y[row, row] += self.gpar[k, dyn.G_BASE] / complex(self.gpar[k, dyn.G_RA],
@@ -391,8 +422,8 @@ class TwoAreaPlant:
 
     def _advance(self, h: float) -> None:
         Zc, bpar = self._topology_now
-        dyn.rk4_step(self.x, h, self.gpar, self.upar, Zc, self.rows, bpar, self.u, self._work,
-                     self._e_sys, self.v_bus, self._setting, self._alg, self.alg)
+        dyn.rk4_step(self.x, h, self.gpar, self.upar, Zc, self.rows, bpar, self.lpar, self.u,
+                     self._work, self._cwork, self.v_bus, self._setting, self._alg, self.alg)
 
     def step(self) -> None:
         """Advance one dt under the held input u; ``alg`` then holds the start-of-step outputs.
@@ -429,8 +460,8 @@ class TwoAreaPlant:
         """The outputs at the present state and input (dynamics.ALG_NAMES, v_dc, speeds)."""
         Zc, bpar = self._topology_now
         alg = np.zeros(dyn.N_ALG)
-        dyn.evaluate(self.x, self.gpar, self.upar, Zc, self.rows, bpar, self.u,
-                     self._work[4], self._e_sys, self.v_bus, self._setting, alg)
+        dyn.evaluate(self.x, self.gpar, self.upar, Zc, self.rows, bpar, self.lpar, self.u,
+                     self._work[4], self._cwork, self.v_bus, self._setting, alg)
         base = self.x.size - dyn.N_UPFC
         speeds = self.x[[k * dyn.N_STATES + dyn.OMEGA for k in range(len(self.gen_rows))]]
         return np.concatenate([alg, [self.x[base + dyn.U_VDC]], speeds])
@@ -438,8 +469,8 @@ class TwoAreaPlant:
     def f(self, x: np.ndarray, u: float = 0.0) -> np.ndarray:
         """The state derivative at (x, u), for linearisation and checks."""
         dx = np.zeros_like(x)
-        dyn.evaluate(x, self.gpar, self.upar, self.Zc, self.rows, self.bpar, u, dx,
-                     self._e_sys.copy(), self.v_bus.copy(), np.zeros(5), np.zeros(dyn.N_ALG))
+        dyn.evaluate(x, self.gpar, self.upar, self.Zc, self.rows, self.bpar, self.lpar, u, dx,
+                     self._cwork.copy(), self.v_bus.copy(), np.zeros(5), np.zeros(dyn.N_ALG))
         return dx
 
     @property

@@ -18,7 +18,7 @@ from emulator.scenarios import (
     load_scenario,
     parse_scenario,
 )
-from emulator.two_area import Condition, TwoAreaPlant
+from emulator.two_area import Condition, MachineModel, TwoAreaPlant
 from tools.simulate import simulate
 
 
@@ -118,9 +118,9 @@ def test_measurement_vector_is_named():
 
 
 @njit
-def _steps(n, x, dt, gpar, upar, Zc, rows, bpar, work, e_sys, v_bus, setting, alg, alg0):
+def _steps(n, x, dt, gpar, upar, Zc, rows, bpar, lpar, work, cwork, v_bus, setting, alg, alg0):
     for _ in range(n):
-        dyn.rk4_step(x, dt, gpar, upar, Zc, rows, bpar, 0.0, work, e_sys, v_bus, setting,
+        dyn.rk4_step(x, dt, gpar, upar, Zc, rows, bpar, lpar, 0.0, work, cwork, v_bus, setting,
                      alg, alg0)
 
 
@@ -128,7 +128,8 @@ def test_step_kernel_does_not_allocate():
     """The NRT allocation count of 1 and of 201 steps inside one compiled loop is the same."""
     plant = TwoAreaPlant(CONDITIONS["I"], "pi")
     args = (plant.x, plant.dt, plant.gpar, plant.upar, plant.Zc, plant.rows, plant.bpar,
-            plant._work, plant._e_sys, plant.v_bus, plant._setting, plant._alg, plant.alg)
+            plant.lpar, plant._work, plant._cwork, plant.v_bus, plant._setting, plant._alg,
+            plant.alg)
     _steps(1, *args)
     _nrt_python.memsys_enable_stats()
     try:
@@ -205,3 +206,24 @@ def test_scenario_file_round_trip(tmp_path):
 def test_infeasible_condition_is_a_clear_error():
     with pytest.raises(PowerFlowError, match="condition X"):
         TwoAreaPlant(Condition("X", 900.0, 800.0), "pi")
+
+
+@pytest.mark.parametrize("options", [{"load_model": "current-p"},
+                                     {"machine": MachineModel(saturation=True)}])
+def test_model_options_start_flat_and_run(options):
+    plant = TwoAreaPlant(CONDITIONS["II"], "pi", **options)
+    assert np.max(np.abs(plant.f(plant.x0))) < 1e-8
+    for _ in range(2000):
+        plant.step()
+    assert np.max(np.abs(plant.x - plant.x0)) < 1e-6
+    run = simulate(builtin("II-C"), "pi", plant=plant, duration=12.0)
+    assert run.summary["completed"]
+    windows = run.summary["p78_swing_by_5s_window_mw"]
+    assert windows[1] < windows[0]
+
+
+def test_saturation_needs_more_field_voltage():
+    """At the same operating point a saturated machine needs a larger E_fd (Vref - Vt)."""
+    plain = TwoAreaPlant()
+    saturated = TwoAreaPlant(machine=MachineModel(saturation=True))
+    assert np.all(saturated.gpar[:, dyn.G_VREF] > plain.gpar[:, dyn.G_VREF])

@@ -82,10 +82,12 @@ def _cmd_siso(args: argparse.Namespace) -> int:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from emulator.scenarios import load_scenario
-    from tools.simulate import simulate, write_outputs
+    from tools.simulate import make_plant, simulate, write_outputs
 
     scenario = load_scenario(args.scenario)
-    result = simulate(scenario, args.controller, dt=args.dt, duration=args.duration)
+    plant = make_plant(scenario, args.controller, args.dt, args.loads, args.saturation)
+    result = simulate(scenario, args.controller, dt=args.dt, duration=args.duration,
+                      plant=plant)
     paths = write_outputs(result, _writable_dir(args.out)) if args.out else {}
     summary = {**result.summary, "outputs": {k: str(v) for k, v in paths.items()}}
     if args.json:
@@ -107,13 +109,14 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _cmd_modes(args: argparse.Namespace) -> int:
     from emulator.modes import electromechanical_modes, jacobian
     from emulator.scenarios import CONDITIONS
-    from emulator.two_area import TwoAreaPlant
+    from emulator.two_area import MachineModel, TwoAreaPlant
 
+    options = {"machine": MachineModel(saturation=args.saturation), "load_model": args.loads}
     if args.condition == "textbook":
-        plant = TwoAreaPlant(None, "none")
+        plant = TwoAreaPlant(None, "none", **options)
         args.controller = "none (no UPFC)"
     elif args.condition in CONDITIONS:
-        plant = TwoAreaPlant(CONDITIONS[args.condition], args.controller)
+        plant = TwoAreaPlant(CONDITIONS[args.condition], args.controller, **options)
     else:
         raise ValueError(f"unknown condition {args.condition!r}: use textbook or one of "
                          f"{', '.join(CONDITIONS)}")
@@ -175,6 +178,13 @@ def build_parser() -> argparse.ArgumentParser:
     modes.add_argument("condition", help="textbook, I, II, III or IV")
     modes.add_argument("--controller", choices=("none", "pi"), default="pi")
     modes.add_argument("--json", action="store_true", help="print the modes as JSON")
+    for command in (simulate, modes):
+        command.add_argument("--loads", choices=("impedance", "current-p"),
+                             default="impedance",
+                             help="constant impedance (default, the paper's) or constant-"
+                                  "current P with constant-impedance Q (the textbook's)")
+        command.add_argument("--saturation", action="store_true",
+                             help="the textbook's exponential d-axis saturation")
     modes.set_defaults(func=_cmd_modes)
 
     bench = sub.add_parser("bench", help="controller and plant costs, JIT start-up (JSON)")

@@ -12,7 +12,7 @@ from bridge.recording import save_columns
 from controller import SelfTuningController
 from emulator import dynamics as dyn
 from emulator.scenarios import Scenario
-from emulator.two_area import TwoAreaPlant
+from emulator.two_area import MachineModel, TwoAreaPlant
 
 ST_SAMPLE_S = 0.02
 """The add-on's sample time (the paper's 20 ms)."""
@@ -37,8 +37,11 @@ class SimulationResult:
         return self.data[:, COLUMNS.index(name)]
 
 
-def make_plant(scenario: Scenario, setting: str, dt: float = 1e-3) -> TwoAreaPlant:
-    return TwoAreaPlant(scenario.condition, setting, dt, events=scenario.events)
+def make_plant(scenario: Scenario, setting: str, dt: float = 1e-3,
+               load_model: str = "impedance", saturation: bool = False) -> TwoAreaPlant:
+    """The plant of ``scenario``: its condition and events, the chosen models."""
+    return TwoAreaPlant(scenario.condition, setting, dt, events=scenario.events,
+                        machine=MachineModel(saturation=saturation), load_model=load_model)
 
 
 def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
