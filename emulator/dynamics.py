@@ -47,8 +47,8 @@ N_GPAR = 34
 # UPFC parameters
 (P_PRESENT, P_SERIES_ON, P_SHUNT_ON, P_XSE, P_XSH, P_KSE, P_KSH, P_HDC, P_GLOSS, P_PREF,
  P_QREF, P_VREF, P_VDCREF, P_KPP, P_KIP, P_KPQ, P_KIQ, P_KPV, P_KIV, P_KPDC, P_KIDC,
- P_VD0, P_VQ0, P_MSH0, P_DSH0, P_MSE_MAX, P_MSH_MAX, P_MSE_MIN, P_TM) = range(29)
-N_UPAR = 29
+ P_VD0, P_VQ0, P_MSH0, P_DSH0, P_MSE_MAX, P_MSH_MAX, P_MSE_MIN, P_TM, P_U_LIMIT) = range(30)
+N_UPAR = 30
 
 # rows of the network solution the kernel reads (indices into the bus vector)
 R_BUS7, R_SERIES_OUT, R_BUS8, R_MID = range(4)
@@ -90,8 +90,9 @@ def converter_settings(x: np.ndarray, upar: np.ndarray, u: float, out: np.ndarra
     """The PI laws of Fig. 2: out = (m_se, delta_se, m_sh, delta_sh, m_se of the PI alone).
 
     Series: quadrature injection v_q from the line-power error, in-phase v_d from the
-    reactive error, m_se = |v_d + j v_q| / (k_se v_dc) plus the add-on u, within
-    [m_se_min, m_se_max]. Shunt: m_sh from the |V7| error, delta_sh from the v_dc error.
+    reactive error, m_se = |v_d + j v_q| / (k_se v_dc) plus the add-on u (itself within
+    +-u_limit), within [m_se_min, m_se_max]. Shunt: m_sh from the |V7| error, delta_sh from
+    the v_dc error.
     With a converter's loops off its injection stays at its initial value.
     """
     base = x.shape[0] - N_UPFC
@@ -102,7 +103,8 @@ def converter_settings(x: np.ndarray, upar: np.ndarray, u: float, out: np.ndarra
     v_d = upar[P_VD0] + series_on * (upar[P_KPQ] * (upar[P_QREF] - x[base + U_QM])
                                      + x[base + U_XQ])
     m_pi = abs(complex(v_d, v_q)) / (upar[P_KSE] * v_dc)
-    out[0] = _clip(m_pi + u, upar[P_MSE_MIN], upar[P_MSE_MAX])
+    addon = _clip(u, -upar[P_U_LIMIT], upar[P_U_LIMIT])
+    out[0] = _clip(m_pi + addon, upar[P_MSE_MIN], upar[P_MSE_MAX])
     out[1] = np.arctan2(v_q, v_d)
     out[4] = m_pi
     shunt_on = upar[P_SHUNT_ON]

@@ -108,6 +108,8 @@ class UpfcModel:
     ki_dc: float = 1.0
     m_se_max: float = 1.0
     m_sh_max: float = 1.0
+    u_limit: float = 0.55
+    """|delta m_se| the add-on may apply (the paper's limit)."""
 
     @property
     def k_se(self) -> float:
@@ -339,7 +341,8 @@ class TwoAreaPlant:
               dyn.P_KIDC]] = [u.kp_p, u.ki_p, u.kp_q, u.ki_q, u.kp_v, u.ki_v, u.kp_dc, u.ki_dc]
         upar[[dyn.P_VD0, dyn.P_VQ0, dyn.P_MSH0, dyn.P_DSH0]] = [
             0.0, u.v_q0, abs(rho_sh) / u.k_sh, np.angle(rho_sh)]
-        upar[[dyn.P_MSE_MAX, dyn.P_MSH_MAX, dyn.P_MSE_MIN]] = [u.m_se_max, u.m_sh_max, 0.0]
+        upar[[dyn.P_MSE_MAX, dyn.P_MSH_MAX, dyn.P_MSE_MIN, dyn.P_U_LIMIT]] = [
+            u.m_se_max, u.m_sh_max, 0.0, u.u_limit]
         x0[[dyn.U_PM, dyn.U_QM, dyn.U_VM]] = [s_line.real, s_line.imag, abs(v7)]
         return upar, x0
 

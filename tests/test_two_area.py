@@ -18,7 +18,7 @@ from emulator.scenarios import (
     load_scenario,
     parse_scenario,
 )
-from emulator.two_area import Condition, MachineModel, TwoAreaPlant
+from emulator.two_area import Condition, MachineModel, TwoAreaPlant, UpfcModel
 from tools.simulate import simulate
 
 
@@ -227,3 +227,20 @@ def test_saturation_needs_more_field_voltage():
     plain = TwoAreaPlant()
     saturated = TwoAreaPlant(machine=MachineModel(saturation=True))
     assert np.all(saturated.gpar[:, dyn.G_VREF] > plain.gpar[:, dyn.G_VREF])
+
+
+def test_plant_limits_the_add_on_input():
+    plant = TwoAreaPlant(CONDITIONS["II"], "pi", upfc=UpfcModel(u_limit=0.2))
+    plant.u = 5.0
+    measured = dict(zip(plant.measurement_names, plant.measurement(), strict=True))
+    assert measured["u"] == pytest.approx(0.2)
+    assert measured["m_se"] == pytest.approx(0.675)
+    plant.u = 0.8  # within the add-on limit of the default model, but m_se <= 1
+    plant.upar[dyn.P_U_LIMIT] = 0.55
+    measured = dict(zip(plant.measurement_names, plant.measurement(), strict=True))
+    assert measured["m_se"] == 1.0 and measured["u"] == pytest.approx(0.525)
+
+
+def test_run_shorter_than_its_event_is_refused():
+    with pytest.raises(ValueError, match="not before the end"):
+        simulate(builtin("I-A"), "pi", duration=0.5)

@@ -12,12 +12,12 @@ from bridge.recording import save_columns
 from controller import SelfTuningController
 from emulator import dynamics as dyn
 from emulator.scenarios import Scenario
-from emulator.two_area import MachineModel, TwoAreaPlant
+from emulator.two_area import MachineModel, TwoAreaPlant, UpfcModel
 
 ST_SAMPLE_S = 0.02
 """The add-on's sample time (the paper's 20 ms)."""
-ADDON_LIMIT = 0.55
-"""|delta m_se| limit of the add-on (the paper's)."""
+ADDON_LIMIT = UpfcModel().u_limit
+"""|delta m_se| limit of the add-on (the paper's 0.55)."""
 COLUMNS = ("t", "p78_mw", "q78_mvar", "p_line_mw", "q_line_mvar", "v7_pu", "v_dc_pu", "m_se",
            "delta_m_se", "m_sh", "delta_sh", "omega_g1", "omega_g2", "omega_g3", "omega_g4",
            "alpha")
@@ -53,6 +53,10 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
         raise ValueError(f"duration must be positive, got {duration}")
     if setting == "pi+st" and scenario.condition is None:
         raise ValueError("the textbook system has no UPFC: use --controller none")
+    late = [e.start_s for e in scenario.events if e.start_s >= duration]
+    if late:
+        raise ValueError(f"{scenario.name}: an event starts at {late[0]} s, not before the end "
+                         f"of a {duration} s run")
     plant = make_plant(scenario, setting, dt) if plant is None else plant
     plant.reset()
     n = round(duration / dt)
