@@ -23,6 +23,7 @@ test: lint
 
 demo: $(STAMP)
 	$(BIN)/upfc-hil siso --duration 60 --seed 1 --out runs/demo
+	$(BIN)/upfc-hil simulate I-A --controller pi+st --duration 20 --out runs/demo/I-A
 
 bench: $(STAMP)
 	$(BIN)/upfc-hil bench --out runs/bench/bench.json
