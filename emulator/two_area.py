@@ -469,6 +469,12 @@ class TwoAreaPlant:
         speeds = self.x[[k * dyn.N_STATES + dyn.OMEGA for k in range(len(self.gen_rows))]]
         return np.concatenate([alg, [self.x[base + dyn.U_VDC]], speeds])
 
+    def controller_inputs(self) -> tuple[float, float, float]:
+        """The add-on's inputs now: (UPFC-line P deviation from P_desired (pu), its reference 0,
+        the add-on input the modulation limit let through during the last step)."""
+        p_line = self.measurement()[dyn.A_PLINE]
+        return float(p_line - self.upar[dyn.P_PREF]), 0.0, float(self.alg[dyn.A_U])
+
     def f(self, x: np.ndarray, u: float = 0.0) -> np.ndarray:
         """The state derivative at (x, u), for linearisation and checks."""
         dx = np.zeros_like(x)

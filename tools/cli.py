@@ -133,6 +133,66 @@ def _cmd_modes(args: argparse.Namespace) -> int:
     return 0
 
 
+def _realtime_options(args: argparse.Namespace) -> dict:
+    return {"priority": args.rt_priority, "cpu": args.cpu, "lock_memory": args.mlock}
+
+
+def _cmd_emulator(args: argparse.Namespace) -> int:
+    from bridge.session import options_from_args
+    from emulator.process import Emulator, EmulatorOptions
+
+    options = EmulatorOptions(
+        scenario=args.scenario, out=_writable_dir(args.out), prefix=args.prefix,
+        run_id=args.run_id, duration=args.duration, dt=args.dt, mode=args.mode,
+        publish_every=args.publish_every, watchdog_periods=args.watchdog_periods,
+        wait_peer_s=args.wait_peer, seed=args.seed, setting=args.controller,
+        answer_window=args.answer_window,
+        session=options_from_args(args, default_listen=(f"tcp/127.0.0.1:{args.port}",)),
+        **_realtime_options(args))
+    return Emulator(options).run()
+
+
+def _cmd_controller(args: argparse.Namespace) -> int:
+    from bridge.session import options_from_args
+    from controller.process import ControllerOptions, ControllerProcess
+
+    overrides = {k: v for k, v in (("alpha_min", args.alpha_min),) if v is not None}
+    if args.u_limit is not None:
+        overrides.update(u_min=-args.u_limit, u_max=args.u_limit)
+    options = ControllerOptions(
+        out=_writable_dir(args.out), prefix=args.prefix, run_id=args.run_id, ts=args.ts,
+        deadline=args.deadline, mode=args.mode, duration=args.duration,
+        wait_peer_s=args.wait_peer, overrides=overrides,
+        session=options_from_args(args, default_connect=(f"tcp/127.0.0.1:{args.port}",)),
+        **_realtime_options(args))
+    return ControllerProcess(options).run()
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from tools.run import run_pair
+
+    rt = []
+    if args.rt_priority is not None:
+        rt += ["--rt-priority", str(args.rt_priority)]
+    if args.mlock:
+        rt += ["--mlock"]
+    emulator_extra = [*rt, *(["--cpu", "0"] if args.pin else [])]
+    controller_extra = [*rt, *(["--cpu", "1"] if args.pin else [])]
+    return run_pair(args.scenario, args.duration, _writable_dir(args.out), args.mode,
+                    emulator_extra, controller_extra)
+
+
+def _cmd_stats(args: argparse.Namespace) -> int:
+    from bridge.stats import format_table
+    from tools.run import load_stats
+
+    stats = load_stats(args.dir)
+    if not stats:
+        raise ValueError(f"no emulator-stats.json or controller-stats.json in {args.dir}")
+    print(json.dumps(stats, indent=2) if args.json else format_table(stats))
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from tools.bench import run_bench
 
@@ -186,6 +246,72 @@ def build_parser() -> argparse.ArgumentParser:
         command.add_argument("--saturation", action="store_true",
                              help="the textbook's exponential d-axis saturation")
     modes.set_defaults(func=_cmd_modes)
+
+    def process_arguments(command: argparse.ArgumentParser) -> None:
+        from bridge.session import DEFAULT_PORT, add_session_arguments
+
+        command.add_argument("--out", type=Path, default=Path("runs/rt"), help="run folder")
+        command.add_argument("--prefix", default="upfc-hil/default",
+                             help="key-expression prefix naming the run")
+        command.add_argument("--run-id", default="default",
+                             help="Rerun recording id shared by both processes")
+        command.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime")
+        command.add_argument("--port", type=int, default=DEFAULT_PORT,
+                             help="loopback port when no --listen/--connect is given")
+        command.add_argument("--wait-peer", type=_positive_float, default=20.0,
+                             help="seconds to wait for the other process (20)")
+        command.add_argument("--rt-priority", type=int, metavar="P",
+                             help="SCHED_FIFO priority (root); warns when refused")
+        command.add_argument("--cpu", type=int, help="pin to this CPU")
+        command.add_argument("--mlock", action="store_true", help="mlockall")
+        add_session_arguments(command)
+
+    emulator = sub.add_parser("emulator", help="the plant, paced in real time (or lockstep)")
+    emulator.add_argument("--scenario", default="I-A", help="siso, textbook, I-A ... IV-G "
+                          "or a scenario file")
+    emulator.add_argument("--duration", type=_positive_float, default=20.0)
+    emulator.add_argument("--dt", type=_positive_float, default=1e-3,
+                          help="plant step (the SISO plant steps at its 20 ms)")
+    emulator.add_argument("--publish-every", type=_positive_int, default=1,
+                          help="publish a measurement every N steps (real time)")
+    emulator.add_argument("--watchdog-periods", type=_positive_int, default=3,
+                          help="controller periods without a valid control before the "
+                               "add-on input returns to 0")
+    emulator.add_argument("--controller", choices=("none", "pi", "pi+st"), default="pi+st",
+                          help="UPFC control setting of the plant (the add-on comes over "
+                               "the wire)")
+    emulator.add_argument("--seed", type=int, default=1, help="SISO noise seed")
+    emulator.add_argument("--answer-window", type=float, metavar="S",
+                          help="at a controller sample, wait up to this long for the answer "
+                               "before stepping (default: 5 ms for the SISO plant, 0.6 dt)")
+    process_arguments(emulator)
+    emulator.set_defaults(func=_cmd_emulator)
+
+    controller = sub.add_parser("controller", help="the self-tuning controller on its clock")
+    controller.add_argument("--ts", type=_positive_float, default=0.02, help="sample time")
+    controller.add_argument("--deadline", type=_positive_float, default=0.002,
+                            help="publish within this long of the wake-up deadline")
+    controller.add_argument("--duration", type=_positive_float,
+                            help="stop after this long (default: when the emulator stops)")
+    controller.add_argument("--alpha-min", type=float, help="override the plant profile")
+    controller.add_argument("--u-limit", type=_positive_float, help="override the profile")
+    process_arguments(controller)
+    controller.set_defaults(func=_cmd_controller)
+
+    run = sub.add_parser("run", help="emulator and controller as two supervised processes")
+    run.add_argument("--scenario", default="I-A")
+    run.add_argument("--duration", type=_positive_float, default=30.0)
+    run.add_argument("--out", type=Path, default=Path("runs/rt"))
+    run.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime")
+    run.add_argument("--rt-priority", type=int, metavar="P", help="SCHED_FIFO for both")
+    run.add_argument("--pin", action="store_true", help="emulator on CPU 0, controller on 1")
+    run.add_argument("--mlock", action="store_true")
+    run.set_defaults(func=_cmd_run)
+
+    stats = sub.add_parser("stats", help="print a run folder's deadline statistics")
+    stats.add_argument("dir", type=Path)
+    stats.add_argument("--json", action="store_true")
+    stats.set_defaults(func=_cmd_stats)
 
     bench = sub.add_parser("bench", help="controller and plant costs, JIT start-up (JSON)")
     bench.add_argument("--repeats", type=_positive_int, default=5,

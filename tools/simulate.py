@@ -9,15 +9,15 @@ from pathlib import Path
 import numpy as np
 
 from bridge.recording import save_columns
+from bridge.wire import LAYOUT_TWO_AREA
 from controller import SelfTuningController
+from controller.profiles import addon_profile
 from emulator import dynamics as dyn
 from emulator.scenarios import Scenario
-from emulator.two_area import MachineModel, TwoAreaPlant, UpfcModel
+from emulator.two_area import MachineModel, TwoAreaPlant
 
 ST_SAMPLE_S = 0.02
 """The add-on's sample time (the paper's 20 ms)."""
-ADDON_LIMIT = UpfcModel().u_limit
-"""|delta m_se| limit of the add-on (the paper's 0.55)."""
 COLUMNS = ("t", "p78_mw", "q78_mvar", "p_line_mw", "q_line_mvar", "v7_pu", "v_dc_pu", "m_se",
            "delta_m_se", "m_sh", "delta_sh", "omega_g1", "omega_g2", "omega_g3", "omega_g4",
            "alpha")
@@ -63,8 +63,7 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
     every = max(1, round(ST_SAMPLE_S / dt))
     ctl = None
     if setting == "pi+st":
-        ctl = SelfTuningController(u_min=-ADDON_LIMIT, u_max=ADDON_LIMIT, **(st_params or {}))
-    p_line0 = plant.upar[dyn.P_PREF]
+        ctl = SelfTuningController(**{**addon_profile(LAYOUT_TWO_AREA), **(st_params or {})})
     data = np.empty((n, len(COLUMNS)))
     omega_rows = [k * dyn.N_STATES + dyn.OMEGA for k in range(len(plant.gen_rows))]
     vdc_row = plant.x.size - dyn.N_UPFC + dyn.U_VDC
@@ -74,11 +73,7 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
     started = time.perf_counter()
     for k in range(n):
         if ctl is not None and k % every == 0:
-            # sample the line power at this instant (the start of the step about to run)
-            # u_applied: what the modulation limit let through during the last period
-            applied = alg[dyn.A_U] if k else None
-            p_line = plant.measurement()[dyn.A_PLINE]
-            plant.u = ctl.step(p_line - p_line0, 0.0, u_applied=applied)
+            plant.u = ctl.step(*plant.controller_inputs())
             alpha = ctl.alpha
         plant.step()
         row = data[k]
@@ -149,16 +144,14 @@ def write_outputs(result: SimulationResult, out: Path) -> dict[str, Path]:
     np.savetxt(paths["csv"], result.data, delimiter=",", header=",".join(COLUMNS),
                comments="", fmt="%.9g")
     col = result.column
-    save_columns(paths["rrd"], f"{result.scenario.name}-{result.setting}", "plant_time",
-                 col("t"), {
-                     "plant/p78_mw": col("p78_mw"),
-                     "plant/q78_mvar": col("q78_mvar"),
-                     "plant/upfc_line_mw": col("p_line_mw"),
-                     "plant/v7_pu": col("v7_pu"),
-                     "plant/v_dc_pu": col("v_dc_pu"),
-                     "plant/m_se": np.column_stack([col("m_se"), col("delta_m_se")]),
-                     "plant/speeds": result.data[:, 11:15],
-                     "controller/alpha": col("alpha"),
-                 }, names={"plant/m_se": ["m_se", "delta m_se (u)"],
-                           "plant/speeds": ["G1", "G2", "G3", "G4"]})
+    save_columns(paths["rrd"], f"{result.scenario.name}-{result.setting}", col("t"), {
+        "plant/output": np.column_stack([col("p78_mw"), col("p_line_mw")]),
+        "plant/m_se": np.column_stack([col("m_se"), col("delta_m_se")]),
+        "plant/voltages": np.column_stack([col("v7_pu"), col("v_dc_pu")]),
+        "plant/speeds": result.data[:, 11:15],
+        "controller/alpha": col("alpha"),
+    }, names={"plant/output": ["P78 (MW)", "UPFC line P (MW)"],
+              "plant/m_se": ["m_se", "delta m_se (u)"],
+              "plant/voltages": ["V7", "V_dc"],
+              "plant/speeds": ["G1", "G2", "G3", "G4"]})
     return paths

@@ -13,8 +13,10 @@ from pathlib import Path
 import numpy as np
 
 from bridge.recording import save_columns
+from bridge.wire import LAYOUT_SISO
 from controller import SelfTuningController
-from emulator import ArmaPlant
+from controller.profiles import PROFILES
+from emulator.siso_rig import SisoRig
 
 THETA_NAMES = ("a1", "a2", "a3", "b1", "b2", "b3")
 
@@ -29,8 +31,8 @@ class SisoCase:
     switch_every: int = 50
     ref_amp: float = 0.1
     noise_std: float = 0.001
-    u_limit: float = 1.0
-    alpha_min: float = -1.0
+    u_limit: float = PROFILES[LAYOUT_SISO]["u_max"]
+    alpha_min: float = PROFILES[LAYOUT_SISO]["alpha_min"]
     diverge_limit: float = 1e3
     controller: dict = field(default_factory=dict)
 
@@ -65,19 +67,10 @@ class SisoRun:
     summary: dict
 
 
-def reference(n_samples: int, switch_every: int, amplitude: float) -> np.ndarray:
-    """+amplitude for the first switch_every samples, then -amplitude, and so on."""
-    k = np.arange(n_samples)
-    return np.where((k // switch_every) % 2 == 0, amplitude, -amplitude)
-
-
 def run_siso(case: SisoCase) -> SisoRun:
     """Close the loop on the paper's plant and measure identification and tracking."""
     n = case.n_samples
-    rng = np.random.default_rng(case.seed)
-    noise = rng.normal(0.0, case.noise_std, n)
-    y_ref = reference(n, case.switch_every, case.ref_amp)
-    plant = ArmaPlant(noise=noise, dt=case.ts)
+    rig = SisoRig(n, case.seed, case.ts, case.switch_every, case.ref_amp, case.noise_std)
     params = {"alpha_min": case.alpha_min, **case.controller}
     ctl = SelfTuningController(na=3, nb=3, u_min=-case.u_limit, u_max=case.u_limit, **params)
     y = np.full(n, np.nan)
@@ -90,19 +83,19 @@ def run_siso(case: SisoCase) -> SisoRun:
     stable = True
     started = time.perf_counter()
     for k in range(n):
-        y[k] = plant.measurement()[0]
+        y[k], y_ref_k, _ = rig.controller_inputs()
         if not abs(y[k]) <= case.diverge_limit:
             stable = False
             break
-        u[k] = plant.u = ctl.step(y[k], y_ref[k])
-        plant.step()
+        u[k] = rig.u = ctl.step(y[k], y_ref_k)
+        rig.step()
         alpha[k] = ctl.alpha
         active[k] = ctl.status == "active"
         lo[k], hi[k] = ctl.alpha_bounds
         theta[k] = ctl.theta
     wall = time.perf_counter() - started
-    run = SisoRun(case, np.arange(n) * case.ts, y, y_ref, u, alpha, lo, hi, active, theta,
-                  plant.theta, {})
+    run = SisoRun(case, np.arange(n) * case.ts, y, rig.y_ref, u, alpha, lo, hi, active, theta,
+                  rig.plant.theta, {})
     run.summary = summarise(run, stable, ctl.counters)
     run.summary["wall_time_s"] = wall
     run.summary["real_time_factor"] = int(np.isfinite(u).sum()) * case.ts / wall
@@ -215,17 +208,16 @@ def write_figure(run: SisoRun, path: Path) -> None:
 def write_recording(run: SisoRun, path: Path) -> None:
     """The trajectories as a Rerun recording on the plant-time timeline."""
     done = np.isfinite(run.u)
-    save_columns(path, f"siso-seed{run.case.seed}", "plant_time", run.t[done], {
-        "siso/output": np.column_stack([run.y[done], run.y_ref[done]]),
-        "siso/u": run.u[done],
-        "siso/alpha": np.column_stack([run.alpha[done], run.alpha_lo[done], run.alpha_hi[done]]),
-        "siso/theta/a": run.theta[done, :3],
-        "siso/theta/b": run.theta[done, 3:],
+    save_columns(path, f"siso-seed{run.case.seed}", run.t[done], {
+        "plant/output": np.column_stack([run.y[done], run.y_ref[done]]),
+        "plant/m_se": run.u[done],
+        "controller/alpha": np.column_stack([run.alpha[done], run.alpha_lo[done],
+                                             run.alpha_hi[done]]),
+        "controller/theta": run.theta[done],
     }, names={
-        "siso/output": ["y", "y_ref"],
-        "siso/alpha": ["alpha", "feasible low", "feasible high"],
-        "siso/theta/a": list(THETA_NAMES[:3]),
-        "siso/theta/b": list(THETA_NAMES[3:]),
+        "plant/output": ["y", "y_ref"],
+        "controller/alpha": ["alpha", "feasible low", "feasible high"],
+        "controller/theta": list(THETA_NAMES),
     })
 
 

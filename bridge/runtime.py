@@ -1,0 +1,107 @@
+"""What both processes need around their loops: stop signals, newest-frame slots, peers.
+
+Zenoh callbacks run on Zenoh's threads: they only decode, validate and store a reference (or
+queue it); they never block and never call Zenoh. The paced loop reads the newest reference.
+"""
+
+import queue
+import signal
+import threading
+from collections.abc import Callable
+
+import zenoh
+
+from bridge.wire import Frame, FrameDecoder
+
+
+class StopFlag:
+    """Set by SIGINT or SIGTERM (or ``set``); the loops poll it every step."""
+
+    def __init__(self) -> None:
+        self._event = threading.Event()
+        self.signal_name = ""
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._handle)
+
+    def _handle(self, signum, _frame) -> None:
+        self.signal_name = signal.Signals(signum).name
+        self._event.set()
+
+    def set(self) -> None:
+        self._event.set()
+
+    def is_set(self) -> bool:
+        return self._event.is_set()
+
+    def wait(self, timeout: float) -> bool:
+        return self._event.wait(timeout)
+
+
+class NewestFrame:
+    """Subscribes a key; keeps the newest valid frame (and, optionally, queues every one)."""
+
+    def __init__(self, session: zenoh.Session, key: str, decoder: FrameDecoder,
+                 keep_all: bool = False,
+                 check: Callable[[Frame], str | None] | None = None) -> None:
+        self.decoder = decoder
+        self.newest: Frame | None = None
+        self.arrived = threading.Event()
+        self.queue: queue.Queue[Frame] | None = queue.Queue() if keep_all else None
+        self._check = check
+        self._subscriber = session.declare_subscriber(key, self._on_sample)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        frame = self.decoder.decode(sample.payload.to_bytes())
+        if frame is None:
+            return
+        if self._check is not None:
+            reason = self._check(frame)
+            if reason is not None:
+                self.decoder.reject(reason)
+                return
+        self.newest = frame
+        if self.queue is not None:
+            self.queue.put(frame)
+        self.arrived.set()
+
+    def undeclare(self) -> None:
+        self._subscriber.undeclare()
+
+
+class PeerWatch:
+    """Follows a peer's liveliness token: ``present`` once seen, ``gone`` once it vanished."""
+
+    def __init__(self, session: zenoh.Session, key: str) -> None:
+        self.present = threading.Event()
+        self.gone = threading.Event()
+        self.appearances = 0
+        self._subscriber = session.liveliness().declare_subscriber(key, self._on_sample,
+                                                                   history=True)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.appearances += 1
+            self.gone.clear()
+            self.present.set()
+        else:
+            self.gone.set()
+
+    def undeclare(self) -> None:
+        self._subscriber.undeclare()
+
+
+class PeerMissingError(TimeoutError):
+    """A peer did not appear (or answer) within its timeout."""
+
+
+def wait_for(event: threading.Event, timeout_s: float, what: str, stop: StopFlag) -> None:
+    """Wait for ``event``, printing what is awaited; PeerMissingError after ``timeout_s``."""
+    step = 0.05
+    waited = 0.0
+    while not event.wait(step):
+        waited += step
+        if stop.is_set():
+            raise KeyboardInterrupt
+        if waited >= timeout_s:
+            raise PeerMissingError(f"no {what} after {timeout_s:g} s: is the other process "
+                                   f"running on the same prefix and endpoints?")

@@ -1,0 +1,101 @@
+"""Deadline and timing statistics: preallocated series, percentiles, histograms, JSON.
+
+A paced loop only appends floats to preallocated arrays (``Series.add``); percentiles and
+histograms are computed once, at the end. ``write_json`` is atomic (write, then rename), so a
+process stopped at any moment leaves either the previous file or a complete new one.
+"""
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+PERCENTILES = (50, 90, 99, 99.9)
+HISTOGRAM_EDGES_US = (0, 10, 20, 50, 100, 200, 500, 1_000, 2_000, 5_000, 10_000, 20_000,
+                      50_000, 100_000, 1_000_000)
+
+
+class Series:
+    """A bounded sample of one timing quantity in microseconds (the last ``capacity`` kept)."""
+
+    def __init__(self, capacity: int) -> None:
+        self._data = np.zeros(capacity)
+        self.count = 0
+
+    def add(self, value_us: float) -> None:
+        self._data[self.count % self._data.size] = value_us
+        self.count += 1
+
+    def values(self) -> np.ndarray:
+        return self._data[: min(self.count, self._data.size)]
+
+    def summary(self) -> dict:
+        v = self.values()
+        if v.size == 0:
+            return {"count": 0}
+        out = {"count": self.count, "mean_us": float(v.mean()), "max_us": float(v.max())}
+        for p in PERCENTILES:
+            out[f"p{p:g}_us"] = float(np.percentile(v, p))
+        hist, _ = np.histogram(np.clip(v, 0, HISTOGRAM_EDGES_US[-1] - 1), HISTOGRAM_EDGES_US)
+        out["histogram_us"] = {"edges": list(HISTOGRAM_EDGES_US), "counts": hist.tolist()}
+        return out
+
+
+class MissCounter:
+    """Deadline outcomes: count, misses, miss rate, longest run of consecutive misses."""
+
+    def __init__(self) -> None:
+        self.cycles = 0
+        self.misses = 0
+        self.run = 0
+        self.longest_run = 0
+
+    def add(self, missed: bool) -> None:
+        self.cycles += 1
+        if missed:
+            self.misses += 1
+            self.run += 1
+            self.longest_run = max(self.longest_run, self.run)
+        else:
+            self.run = 0
+
+    def summary(self) -> dict:
+        return {"cycles": self.cycles, "misses": self.misses,
+                "miss_rate": self.misses / self.cycles if self.cycles else 0.0,
+                "longest_miss_run": self.longest_run}
+
+
+def write_json(path: Path, content: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(content, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def format_table(stats: dict[str, dict]) -> str:
+    """Side-by-side table of the processes' headline figures."""
+    rows = []
+    names = list(stats)
+    rows.append(f"{'':34}" + "".join(f"{n:>18}" for n in names))
+
+    def row(label, getter):
+        cells = []
+        for n in names:
+            try:
+                value = getter(stats[n])
+            except (KeyError, TypeError):
+                value = "-"
+            cells.append(f"{value:>18.4g}" if isinstance(value, float) else f"{value!s:>18}")
+        rows.append(f"{label:34}" + "".join(cells))
+
+    row("cycles (steps / samples)", lambda s: s["deadline"]["cycles"])
+    row("deadline misses / overruns", lambda s: s["deadline"]["misses"])
+    row("miss rate", lambda s: s["deadline"]["miss_rate"])
+    row("longest miss run", lambda s: s["deadline"]["longest_miss_run"])
+    for key in ("wake_jitter", "compute", "loop_latency", "measurement_age", "control_age"):
+        for p in ("p50_us", "p99_us", "p99.9_us", "max_us"):
+            row(f"{key} {p}", lambda s, k=key, q=p: s["timing"][k][q])
+    row("frames rejected", lambda s: s["frames"]["rejected_total"])
+    row("frames lost (sequence gaps)", lambda s: s["frames"]["gaps"])
+    row("stale / no fresh control periods", lambda s: s["frames"]["stale"])
+    return "\n".join(rows)

@@ -1,0 +1,97 @@
+"""Rerun telemetry: one application id, a recording id per run, columns sent in batches.
+
+Each process saves its own ``.rrd``; the viewer opens the files of a run as one recording
+(same application and recording id). A paced loop only appends to buffers (``add``); the
+buffers go out as ``send_columns`` when ``flush`` is called, a few times a second, and on
+``close``, which also finalises the file so that ``rerun rrd verify`` passes.
+"""
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+APPLICATION_ID = "upfc-hil"
+PLANT_TIME = "plant_time"
+WALL_TIME = "wall_time"
+
+
+def default_blueprint() -> rrb.Blueprint:
+    """Plant output (tie-line power), the control, alpha, identified parameters, voltages,
+    timing."""
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(
+                rrb.TimeSeriesView(origin="/plant/output",
+                                   name="Plant output (tie-line power MW, or SISO y)"),
+                rrb.TimeSeriesView(origin="/plant/m_se", name="m_se and the add-on u"),
+            ),
+            rrb.Horizontal(
+                rrb.TimeSeriesView(origin="/controller/alpha", name="Pole-shift factor alpha"),
+                rrb.TimeSeriesView(origin="/controller/theta", name="Identified parameters"),
+            ),
+            rrb.Horizontal(
+                rrb.TimeSeriesView(origin="/plant/voltages", name="V7 and V_dc (pu)"),
+                rrb.TimeSeriesView(origin="/timing", name="Timing (us)"),
+            ),
+        ),
+        collapse_panels=True,
+    )
+
+
+class Telemetry:
+    """A process's recording: buffered rows per entity, sent as columns."""
+
+    def __init__(self, path: Path, recording_id: str,
+                 names: Mapping[str, Sequence[str]] | None = None) -> None:
+        self.path = Path(path)
+        self.stream = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+        self.stream.save(self.path, default_blueprint=default_blueprint())
+        self._rows: dict[str, tuple[list, list, list]] = {}
+        self._closed = False
+        for entity, labels in (names or {}).items():
+            self.stream.log(entity, rr.SeriesLines(names=list(labels)), static=True)
+
+    def add(self, entity: str, plant_s: float, wall_s: float, values) -> None:
+        """Buffer one row (a scalar or a few scalars) of ``entity``."""
+        buffer = self._rows.get(entity)
+        if buffer is None:
+            buffer = self._rows[entity] = ([], [], [])
+        buffer[0].append(plant_s)
+        buffer[1].append(wall_s)
+        buffer[2].append(values)
+
+    def send(self, entity: str, plant_s: np.ndarray, values: np.ndarray,
+             wall_s: np.ndarray | None = None) -> None:
+        """Send whole columns at once (batch runs)."""
+        values = np.asarray(values, dtype=np.float64)
+        plant_s = np.asarray(plant_s, dtype=np.float64)
+        if values.shape[0] != plant_s.shape[0]:
+            raise ValueError(f"{entity}: {values.shape[0]} rows for {plant_s.shape[0]} times")
+        indexes = [rr.TimeColumn(PLANT_TIME, duration=plant_s)]
+        if wall_s is not None:
+            indexes.append(rr.TimeColumn(WALL_TIME, duration=np.asarray(wall_s, dtype=float)))
+        self.stream.send_columns(entity, indexes=indexes,
+                                 columns=rr.Scalars.columns(scalars=values))
+
+    def flush(self) -> None:
+        for entity, (plant_s, wall_s, values) in self._rows.items():
+            if plant_s:
+                self.send(entity, np.array(plant_s), np.array(values, dtype=np.float64),
+                          np.array(wall_s))
+                plant_s.clear()
+                wall_s.clear()
+                values.clear()
+
+    def close(self) -> None:
+        """Send what is buffered and finalise the file (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self.flush()
+            self.stream.flush()
+        finally:
+            self.stream.disconnect()

@@ -1,0 +1,204 @@
+"""The wire contract: key expressions and fixed little-endian binary frames.
+
+Every frame starts with the same 32-byte header:
+``magic "UPFC" | schema version u16 | kind u16 | sequence u64 | plant time f64 (s) |
+sender's monotonic send time u64 (ns)``. Payloads:
+
+- measurement: ``count u16 | layout u16 | pad u32 | count x f64``; by convention the first three
+  values are the controller's inputs (y, y_ref, u_applied), the rest the plant's outputs;
+- control: ``answers u64 | u f64 | alpha f64 | status u32 | pad u32`` (``answers`` is the
+  sequence number of the measurement this control was computed from);
+- event: ``code u32 | pad u32 | value f64``.
+
+Nothing reaches a kernel unchecked: ``FrameDecoder`` checks size, magic, version, kind,
+finiteness, magnitude and sequence order, and counts every rejection by its reason.
+"""
+
+import math
+import struct
+from dataclasses import dataclass, field
+
+MAGIC = b"UPFC"
+SCHEMA_VERSION = 1
+KIND_MEAS, KIND_CTRL, KIND_EVENT = 1, 2, 3
+KIND_NAMES = {KIND_MEAS: "meas", KIND_CTRL: "ctrl", KIND_EVENT: "event"}
+
+HEADER = struct.Struct("<4sHHQdQ")
+MEAS_HEAD = struct.Struct("<HHI")
+CTRL_BODY = struct.Struct("<QddII")
+EVENT_BODY = struct.Struct("<IId")
+MAX_VALUES = 64
+VALUE_LIMIT = 1e6
+"""|value| above this is rejected as out of range (no plant signal here is near it)."""
+
+# measurement layouts
+LAYOUT_SISO = 1
+LAYOUT_TWO_AREA = 2
+
+# event codes
+EVENT_START, EVENT_STOP, EVENT_WATCHDOG_TRIP, EVENT_WATCHDOG_CLEAR, EVENT_SCENARIO = 1, 2, 3, 4, 5
+EVENT_OVERRUN_REANCHOR = 6
+EVENT_NAMES = {EVENT_START: "start", EVENT_STOP: "stop", EVENT_WATCHDOG_TRIP: "watchdog_trip",
+               EVENT_WATCHDOG_CLEAR: "watchdog_clear", EVENT_SCENARIO: "scenario_event",
+               EVENT_OVERRUN_REANCHOR: "overrun_reanchor"}
+
+REJECT_REASONS = ("size", "magic", "version", "kind", "nonfinite", "range", "replayed",
+                  "unknown_answer")
+
+
+@dataclass(frozen=True)
+class Keys:
+    """Key expressions of one run: everything lives under the run's prefix."""
+
+    prefix: str
+
+    @property
+    def meas(self) -> str:
+        return f"{self.prefix}/meas"
+
+    @property
+    def ctrl(self) -> str:
+        return f"{self.prefix}/ctrl"
+
+    @property
+    def event(self) -> str:
+        return f"{self.prefix}/event"
+
+    def alive(self, role: str) -> str:
+        return f"{self.prefix}/alive/{role}"
+
+    @property
+    def alive_all(self) -> str:
+        return f"{self.prefix}/alive/*"
+
+
+@dataclass(frozen=True)
+class Frame:
+    kind: int
+    seq: int
+    plant_time: float
+    send_ns: int
+    values: tuple[float, ...] = ()
+    layout: int = 0
+    answers: int = 0
+    u: float = 0.0
+    alpha: float = 0.0
+    status: int = 0
+    code: int = 0
+    value: float = 0.0
+
+
+def _header(kind: int, seq: int, plant_time: float, send_ns: int) -> bytes:
+    return HEADER.pack(MAGIC, SCHEMA_VERSION, kind, seq, plant_time, send_ns)
+
+
+def encode_meas(seq: int, plant_time: float, send_ns: int, values, layout: int) -> bytes:
+    n = len(values)
+    if n > MAX_VALUES:
+        raise ValueError(f"a measurement frame holds at most {MAX_VALUES} values, got {n}")
+    return (_header(KIND_MEAS, seq, plant_time, send_ns) + MEAS_HEAD.pack(n, layout, 0)
+            + struct.pack(f"<{n}d", *values))
+
+
+def encode_ctrl(seq: int, plant_time: float, send_ns: int, answers: int, u: float,
+                alpha: float, status: int) -> bytes:
+    return _header(KIND_CTRL, seq, plant_time, send_ns) + CTRL_BODY.pack(answers, u, alpha,
+                                                                          status, 0)
+
+
+def encode_event(seq: int, plant_time: float, send_ns: int, code: int, value: float) -> bytes:
+    return _header(KIND_EVENT, seq, plant_time, send_ns) + EVENT_BODY.pack(code, 0, value)
+
+
+class FrameRejectedError(ValueError):
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+
+
+def _finite_bounded(values, what: str) -> None:
+    for v in values:
+        if not math.isfinite(v):
+            raise FrameRejectedError("nonfinite", f"{what} holds {v}")
+        if abs(v) > VALUE_LIMIT:
+            raise FrameRejectedError("range", f"{what} holds {v:.3g} (limit {VALUE_LIMIT:g})")
+
+
+def parse(data: bytes, expected_kind: int) -> Frame:
+    """One frame of ``expected_kind`` from bytes, or FrameRejectedError with the reason."""
+    if len(data) < HEADER.size:
+        raise FrameRejectedError("size", f"{len(data)} bytes is shorter than the header")
+    magic, version, kind, seq, plant_time, send_ns = HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise FrameRejectedError("magic", f"{magic!r}")
+    if version != SCHEMA_VERSION:
+        raise FrameRejectedError("version", f"schema {version}, this build speaks {SCHEMA_VERSION}")
+    if kind != expected_kind:
+        raise FrameRejectedError("kind", f"kind {kind} on the {KIND_NAMES[expected_kind]} key")
+    _finite_bounded((plant_time,), "plant time")
+    body = memoryview(data)[HEADER.size :]
+    if kind == KIND_MEAS:
+        if len(body) < MEAS_HEAD.size:
+            raise FrameRejectedError("size", "measurement frame without its count")
+        n, layout, _ = MEAS_HEAD.unpack_from(body)
+        if n > MAX_VALUES or len(body) != MEAS_HEAD.size + 8 * n:
+            raise FrameRejectedError("size", f"{len(body)} payload bytes for {n} values")
+        values = struct.unpack_from(f"<{n}d", body, MEAS_HEAD.size)
+        _finite_bounded(values, "measurement")
+        return Frame(kind, seq, plant_time, send_ns, values=values, layout=layout)
+    if kind == KIND_CTRL:
+        if len(body) != CTRL_BODY.size:
+            raise FrameRejectedError("size", f"{len(body)} payload bytes, control needs "
+                                        f"{CTRL_BODY.size}")
+        answers, u, alpha, status, _ = CTRL_BODY.unpack_from(body)
+        _finite_bounded((u, alpha), "control")
+        return Frame(kind, seq, plant_time, send_ns, answers=answers, u=u, alpha=alpha,
+                     status=status)
+    if len(body) != EVENT_BODY.size:
+        raise FrameRejectedError("size",
+                                 f"{len(body)} payload bytes, event needs {EVENT_BODY.size}")
+    code, _, value = EVENT_BODY.unpack_from(body)
+    return Frame(kind, seq, plant_time, send_ns, code=code, value=value)
+
+
+@dataclass
+class FrameDecoder:
+    """Decodes one stream of frames, keeps them in sequence order, counts every rejection."""
+
+    expected_kind: int
+    rejected: dict[str, int] = field(default_factory=lambda: dict.fromkeys(REJECT_REASONS, 0))
+    accepted: int = 0
+    gaps: int = 0
+    """Frames skipped between accepted ones (lost or never sent)."""
+    last_seq: int = -1
+
+    def decode(self, data: bytes) -> Frame | None:
+        """The frame, or None when it was rejected (and counted)."""
+        try:
+            frame = parse(data, self.expected_kind)
+        except FrameRejectedError as exc:
+            self.rejected[exc.reason] += 1
+            return None
+        except struct.error:
+            self.rejected["size"] += 1
+            return None
+        if frame.seq <= self.last_seq:
+            self.rejected["replayed"] += 1
+            return None
+        if self.last_seq >= 0:
+            self.gaps += frame.seq - self.last_seq - 1
+        self.last_seq = frame.seq
+        self.accepted += 1
+        return frame
+
+    def reject(self, reason: str) -> None:
+        """Count a rejection decided by the caller (such as a control answering nothing)."""
+        self.rejected[reason] += 1
+
+    def restart(self) -> None:
+        """The peer restarted: accept its sequence from 0 again."""
+        self.last_seq = -1
+
+    def counters(self) -> dict:
+        return {"accepted": self.accepted, "gaps": self.gaps, "rejected": dict(self.rejected),
+                "rejected_total": sum(self.rejected.values())}

@@ -1,0 +1,210 @@
+"""The controller process: the self-tuning loop on its own clock, answering over Zenoh.
+
+Real time: wakes every Ts on an absolute grid, samples the newest measurement, runs
+``SelfTuningController.step`` (numba, GIL released) and publishes the control. Per cycle it
+records wake-up jitter, measurement age, compute and publish time, and whether the control was
+out within ``deadline`` of the wake-up deadline. A cycle without a new measurement publishes
+nothing and is counted as stale. The grid is phased once, on the first measurement, to wake
+shortly after the emulator publishes (a free-running grid would see measurements up to one
+period old). Lockstep: answers every measurement as it arrives.
+The controller is configured from the measurement layout (``controller.profiles``).
+"""
+
+import queue
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from bridge.clock import PacingClock, realtime_setup
+from bridge.runtime import NewestFrame, PeerMissingError, PeerWatch, StopFlag, wait_for
+from bridge.session import SessionOptions, open_session, realtime_publisher
+from bridge.stats import MissCounter, Series, format_table, write_json
+from bridge.telemetry import Telemetry
+from bridge.wire import KIND_MEAS, Frame, FrameDecoder, Keys, encode_ctrl
+from controller.profiles import addon_profile
+from controller.self_tuning import STATUS_NAMES, SelfTuningController
+
+PHASE_S = 0.0002
+"""How long after a measurement's send time the controller's grid wakes up."""
+
+
+@dataclass
+class ControllerOptions:
+    out: Path
+    prefix: str
+    run_id: str
+    session: SessionOptions
+    ts: float = 0.02
+    deadline: float = 0.002
+    mode: str = "realtime"
+    duration: float | None = None
+    wait_peer_s: float = 20.0
+    priority: int | None = None
+    cpu: int | None = None
+    lock_memory: bool = False
+    overrides: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+
+
+class ControllerProcess:
+    def __init__(self, options: ControllerOptions) -> None:
+        if not (options.ts > 0 and 0 < options.deadline <= options.ts):
+            raise ValueError(f"need ts > 0 and 0 < deadline <= ts, got ts={options.ts}, "
+                             f"deadline={options.deadline}")
+        self.o = options
+        self.keys = Keys(options.prefix)
+        self.stop = StopFlag()
+        capacity = 1 << 20
+        self.jitter = Series(capacity)
+        self.age = Series(capacity)
+        self.compute = Series(capacity)
+        self.publish = Series(capacity)
+        self.deadline = MissCounter()
+        self.cycles = 0
+        self.stale = 0
+        self.ctrl_seq = 0
+        self.ctl: SelfTuningController | None = None
+        self.layout = 0
+
+    def _controller_for(self, frame: Frame) -> SelfTuningController:
+        if self.ctl is None:
+            self.layout = frame.layout
+            self.ctl = SelfTuningController(**{**addon_profile(frame.layout), **self.o.overrides})
+            self.ctl.step(0.0)  # load the kernel, then start clean
+            self.ctl.reset()
+        return self.ctl
+
+    def _answer(self, frame: Frame, wall_s: float) -> tuple[int, int]:
+        """Step the controller on ``frame`` and publish; returns (t_computed, t_published)."""
+        ctl = self._controller_for(frame)
+        y, y_ref, u_applied = frame.values[:3]
+        u = ctl.step(y, y_ref, u_applied)
+        computed = time.monotonic_ns()
+        self.ctrl_pub.put(encode_ctrl(self.ctrl_seq, frame.plant_time, time.monotonic_ns(),
+                                      frame.seq, u, ctl.alpha,
+                                      STATUS_NAMES.index(ctl.status)))
+        published = time.monotonic_ns()
+        self.ctrl_seq += 1
+        self.telemetry.add("controller/alpha", frame.plant_time, wall_s, ctl.alpha)
+        self.telemetry.add("controller/theta", frame.plant_time, wall_s, tuple(ctl.theta))
+        self.telemetry.add("controller/u", frame.plant_time, wall_s, u)
+        return computed, published
+
+    def run(self) -> int:
+        o = self.o
+        o.out.mkdir(parents=True, exist_ok=True)
+        self.telemetry = Telemetry(o.out / "controller.rrd", o.run_id, {
+            "controller/theta": ["a1", "a2", "a3", "b1", "b2", "b3"],
+            "timing/controller": ["wake jitter", "measurement age", "compute"]})
+        self.decoder = FrameDecoder(KIND_MEAS)
+        exit_code = 0
+        session = None
+        try:
+            session = open_session(o.session)
+            self.ctrl_pub = realtime_publisher(session, self.keys.ctrl)
+            token = session.liveliness().declare_token(self.keys.alive("controller"))
+            measurements = NewestFrame(session, self.keys.meas, self.decoder,
+                                       keep_all=o.mode == "lockstep")
+            emulator = PeerWatch(session, self.keys.alive("emulator"))
+            print(f"controller: {o.mode}, Ts {o.ts * 1e3:g} ms, deadline "
+                  f"{o.deadline * 1e3:g} ms; waiting for measurements on {o.prefix}", flush=True)
+            wait_for(measurements.arrived, o.wait_peer_s, "measurement", self.stop)
+            self._controller_for(measurements.newest)
+            o.warnings += realtime_setup(o.priority, o.cpu, o.lock_memory)
+            for w in o.warnings:
+                print(f"controller: warning: {w}", flush=True)
+            self.started_ns = time.monotonic_ns()
+            if o.mode == "lockstep":
+                self._run_lockstep(measurements, emulator)
+            else:
+                self._run_realtime(measurements, emulator)
+            token.undeclare()
+            measurements.undeclare()
+        except PeerMissingError as exc:
+            print(f"controller: {exc}", flush=True)
+            exit_code = 3
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.finish()
+            if session is not None:
+                session.close()
+        return exit_code
+
+    def _over(self, emulator: PeerWatch) -> bool:
+        if self.stop.is_set() or emulator.gone.is_set():
+            return True
+        elapsed = (time.monotonic_ns() - self.started_ns) / 1e9
+        return self.o.duration is not None and elapsed >= self.o.duration
+
+    def _run_lockstep(self, measurements: NewestFrame, emulator: PeerWatch) -> None:
+        while not self._over(emulator):
+            try:
+                frame = measurements.queue.get(timeout=0.05)
+            except queue.Empty:
+                continue
+            wall = (time.monotonic_ns() - self.started_ns) / 1e9
+            self._answer(frame, wall)
+            self.cycles += 1
+            self._maybe_flush()
+
+    def _run_realtime(self, measurements: NewestFrame, emulator: PeerWatch) -> None:
+        clock = PacingClock(self.o.ts)
+        # phase: wake PHASE_S after the emulator publishes (same host: the same monotonic
+        # clock), so each cycle uses a fresh measurement; the grid is ours from then on
+        first = measurements.newest
+        now = time.monotonic_ns()
+        periods = max(0, (now - first.send_ns) // round(self.o.ts * 1e9) + 1)
+        clock.start(first.send_ns + round(PHASE_S * 1e9) + (periods - 1) * round(self.o.ts * 1e9))
+        used_seq = -1
+        deadline_ns = self.o.deadline * 1e9
+        while not self._over(emulator):
+            late = clock.wait()
+            woke = clock.deadline_ns()
+            self.jitter.add(late / 1e3)
+            self.cycles += 1
+            frame = measurements.newest
+            if frame is None or frame.seq == used_seq:
+                self.stale += 1
+                continue
+            used_seq = frame.seq
+            start = time.monotonic_ns()
+            self.age.add((start - frame.send_ns) / 1e3)
+            computed, published = self._answer(frame, (start - self.started_ns) / 1e9)
+            self.compute.add((computed - start) / 1e3)
+            self.publish.add((published - computed) / 1e3)
+            self.deadline.add(published - woke > deadline_ns)
+            self.telemetry.add("timing/controller", frame.plant_time,
+                               (start - self.started_ns) / 1e9,
+                               (late / 1e3, (start - frame.send_ns) / 1e3,
+                                (computed - start) / 1e3))
+            self._maybe_flush()
+
+    def _maybe_flush(self) -> None:
+        if self.cycles % max(1, round(1.0 / self.o.ts)) == 0:
+            self.telemetry.flush()
+
+    def summary(self) -> dict:
+        o = self.o
+        ctl = self.ctl
+        return {
+            "role": "controller", "run_id": o.run_id, "mode": o.mode, "ts_s": o.ts,
+            "deadline_s": o.deadline, "cycles": self.cycles, "controls_published": self.ctrl_seq,
+            "deadline": self.deadline.summary(),
+            "timing": {"wake_jitter": self.jitter.summary(),
+                       "measurement_age": self.age.summary(),
+                       "compute": self.compute.summary(), "publish": self.publish.summary()},
+            "frames": {**self.decoder.counters(), "stale": self.stale},
+            "controller": None if ctl is None else {
+                "layout": self.layout, "counters": ctl.counters,
+                "theta": [float(v) for v in ctl.theta], "alpha": ctl.alpha},
+            "stopped_by": self.stop.signal_name or "end",
+            "realtime_warnings": o.warnings,
+        }
+
+    def finish(self) -> None:
+        try:
+            write_json(self.o.out / "controller-stats.json", self.summary())
+        finally:
+            self.telemetry.close()
+        print(format_table({"controller": self.summary()}), flush=True)

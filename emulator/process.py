@@ -1,0 +1,351 @@
+"""The emulator process: the plant paced in wall-clock time (or lockstep) behind Zenoh.
+
+Real time: the plant steps on an absolute dt grid; each step it publishes a measurement frame
+(every ``publish_every`` steps), applies the newest valid control (zero-order hold; at a
+controller sample it first waits up to ``answer_window`` for the control answering this very
+measurement), and steps. Overrun policy: a late step is counted; the loop runs the next steps
+without sleeping to catch up, as long as it is at most ``max_catchup`` steps behind; further
+behind, the grid is re-anchored to now, the steps skipped in wall time are counted, and an
+event is published
+(plant time then lags wall time by the skipped steps). Watchdog: with no valid control for
+``watchdog_periods`` controller periods (armed by the first control) the add-on input returns
+to 0 (PI alone), an event is published, and control resumes with the next valid frame.
+
+Lockstep: at every controller sample the emulator publishes the measurement and waits for the
+control that answers it; the trajectory equals the batch run's bit for bit.
+"""
+
+import queue
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from bridge.clock import PacingClock, realtime_setup
+from bridge.runtime import NewestFrame, PeerMissingError, PeerWatch, StopFlag, wait_for
+from bridge.session import SessionOptions, open_session, realtime_publisher
+from bridge.stats import MissCounter, Series, format_table, write_json
+from bridge.telemetry import Telemetry
+from bridge.wire import (
+    EVENT_OVERRUN_REANCHOR,
+    EVENT_SCENARIO,
+    EVENT_START,
+    EVENT_STOP,
+    EVENT_WATCHDOG_CLEAR,
+    EVENT_WATCHDOG_TRIP,
+    KIND_CTRL,
+    LAYOUT_SISO,
+    LAYOUT_TWO_AREA,
+    Frame,
+    FrameDecoder,
+    Keys,
+    encode_event,
+    encode_meas,
+)
+from emulator import dynamics as dyn
+from emulator.scenarios import load_scenario
+from emulator.siso_rig import SisoRig
+from emulator.two_area import TwoAreaPlant
+
+CONTROLLER_TS = 0.02
+"""The add-on's sample time: the watchdog and lockstep count in these periods."""
+_PUBLISHED_KEEP = 4096
+ANSWER_WINDOW_SISO_S = 0.005
+"""Default wait for the answer, for a plant that steps at the controller's rate."""
+
+
+def _await_answer(controls: NewestFrame, seq: int, until_ns: int) -> None:
+    """Spin (yielding the GIL to Zenoh's threads) until ``seq`` is answered or ``until_ns``."""
+    while time.monotonic_ns() < until_ns:
+        frame = controls.newest
+        if frame is not None and frame.answers >= seq:
+            return
+        time.sleep(0)
+
+
+@dataclass
+class EmulatorOptions:
+    scenario: str
+    out: Path
+    prefix: str
+    run_id: str
+    session: SessionOptions
+    duration: float = 20.0
+    dt: float = 1e-3
+    mode: str = "realtime"
+    publish_every: int = 1
+    watchdog_periods: int = 3
+    max_catchup: int = 5
+    record_every: int = 10
+    wait_peer_s: float = 20.0
+    seed: int = 1
+    priority: int | None = None
+    cpu: int | None = None
+    lock_memory: bool = False
+    setting: str = "pi+st"
+    answer_window: float | None = None
+    warnings: list = field(default_factory=list)
+
+
+def build_plant(options: EmulatorOptions):
+    """(plant, layout, steps) for the scenario: ``siso`` or a two-area scenario."""
+    if options.scenario == "siso":
+        n = round(options.duration / CONTROLLER_TS)
+        return SisoRig(n, seed=options.seed), LAYOUT_SISO, n
+    scenario = load_scenario(options.scenario)
+    plant = TwoAreaPlant(scenario.condition, options.setting, options.dt,
+                         events=scenario.events)
+    return plant, LAYOUT_TWO_AREA, round(options.duration / options.dt)
+
+
+class Emulator:
+    def __init__(self, options: EmulatorOptions) -> None:
+        self.o = options
+        self.plant, self.layout, self.n_steps = build_plant(options)
+        self.every = max(1, round(CONTROLLER_TS / self.plant.dt))
+        self.keys = Keys(options.prefix)
+        self.stop = StopFlag()
+        capacity = self.n_steps + 16
+        self.jitter = Series(capacity)
+        self.compute = Series(capacity)
+        self.latency = Series(capacity)
+        self.control_age = Series(capacity)
+        self.deadline = MissCounter()
+        self.published: dict[int, int] = {}
+        self.meas_seq = 0
+        self.event_seq = 0
+        self.skipped_steps = 0
+        self.reanchors = 0
+        self.stale_periods = 0
+        self.watchdog_trips = 0
+        self.controls_applied = 0
+        self.steps_done = 0
+        self.trajectory = np.full((self.n_steps, len(self.plant.measurement()) + 2), np.nan)
+
+    # --- wire -------------------------------------------------------------------------
+    def _check_control(self, frame: Frame) -> str | None:
+        return None if frame.answers in self.published else "unknown_answer"
+
+    def _publish_meas(self) -> int:
+        values = (*self.plant.controller_inputs(), *self.plant.measurement())
+        seq = self.meas_seq
+        now = time.monotonic_ns()
+        self.meas_pub.put(encode_meas(seq, self.plant.time, now, values, self.layout))
+        self.published[seq] = now
+        self.published.pop(seq - _PUBLISHED_KEEP, None)
+        self.meas_seq += 1
+        return seq
+
+    def _event(self, code: int, value: float = 0.0) -> None:
+        self.event_pub.put(encode_event(self.event_seq, self.plant.time, time.monotonic_ns(),
+                                        code, value))
+        self.event_seq += 1
+
+    # --- run --------------------------------------------------------------------------
+    def run(self) -> int:
+        o = self.o
+        o.out.mkdir(parents=True, exist_ok=True)
+        self.telemetry = Telemetry(o.out / "emulator.rrd", o.run_id, {
+            "plant/output": self._output_names(), "plant/m_se": ["m_se", "u applied"],
+            "plant/voltages": ["V7", "V_dc"],
+            "timing/emulator": ["wake jitter", "step compute", "loop latency"]})
+        self.decoder = FrameDecoder(KIND_CTRL)
+        exit_code = 0
+        session = None
+        try:
+            session = open_session(o.session)
+            self.meas_pub = realtime_publisher(session, self.keys.meas)
+            self.event_pub = realtime_publisher(session, self.keys.event)
+            others = PeerWatch(session, self.keys.alive("emulator"))
+            if others.present.wait(0.3):
+                raise ValueError(f"another emulator is already running on prefix {o.prefix}")
+            token = session.liveliness().declare_token(self.keys.alive("emulator"))
+            controls = NewestFrame(session, self.keys.ctrl, self.decoder,
+                                   keep_all=o.mode == "lockstep", check=self._check_control)
+            controller = PeerWatch(session, self.keys.alive("controller"))
+            print(f"emulator: {o.scenario}, {o.mode}, dt {self.plant.dt * 1e3:g} ms, "
+                  f"{o.duration:g} s; waiting for the controller on {o.prefix}", flush=True)
+            wait_for(controller.present, o.wait_peer_s, "controller", self.stop)
+            self._warm_up()
+            o.warnings += realtime_setup(o.priority, o.cpu, o.lock_memory)
+            for w in o.warnings:
+                print(f"emulator: warning: {w}", flush=True)
+            self._event(EVENT_START)
+            self.started_ns = time.monotonic_ns()
+            if o.mode == "lockstep":
+                self._run_lockstep(controls, controller)
+            else:
+                self._run_realtime(controls)
+            self._event(EVENT_STOP)
+            token.undeclare()
+            controls.undeclare()
+        except PeerMissingError as exc:
+            print(f"emulator: {exc}", flush=True)
+            exit_code = 3
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.finish()
+            if session is not None:
+                session.close()
+        return exit_code
+
+    def _output_names(self) -> list[str]:
+        return ["y", "y_ref"] if self.layout == LAYOUT_SISO else ["P78 (MW)", "UPFC line P (MW)"]
+
+    def _warm_up(self) -> None:
+        self.plant.step()
+        self.plant.controller_inputs()
+        self.plant.reset()
+
+    def _record(self, k: int, wall_s: float) -> None:
+        row = self.trajectory[k]
+        meas = self.plant.measurement()
+        row[0] = self.plant.time
+        row[1] = self.plant.u
+        row[2:] = meas
+        if k % self.o.record_every:
+            return
+        t = self.plant.time
+        if self.layout == LAYOUT_SISO:
+            self.telemetry.add("plant/output", t, wall_s, (meas[0], meas[1]))
+            self.telemetry.add("plant/m_se", t, wall_s, (self.plant.u, self.plant.u))
+        else:
+            self.telemetry.add("plant/output", t, wall_s, (100 * meas[dyn.A_P78],
+                                                           100 * meas[dyn.A_PLINE]))
+            self.telemetry.add("plant/m_se", t, wall_s, (meas[dyn.A_MSE], meas[dyn.A_U]))
+            self.telemetry.add("plant/voltages", t, wall_s, (meas[dyn.A_V7],
+                                                             meas[dyn.N_ALG]))
+
+    def _run_lockstep(self, controls: NewestFrame, controller: PeerWatch) -> None:
+        for k in range(self.n_steps):
+            if self.stop.is_set():
+                break
+            if k % self.every == 0:
+                seq = self._publish_meas()
+                while True:
+                    try:
+                        frame = controls.queue.get(timeout=self.o.wait_peer_s)
+                    except queue.Empty:
+                        raise PeerMissingError(
+                            f"no control answering measurement {seq} within "
+                            f"{self.o.wait_peer_s:g} s (lockstep)") from None
+                    if frame.answers == seq:
+                        break
+                self.plant.u = frame.u
+                self.controls_applied += 1
+            self._record(k, (time.monotonic_ns() - self.started_ns) / 1e9)
+            self.plant.step()
+            self.steps_done += 1
+            self._maybe_flush(k)
+
+    def _run_realtime(self, controls: NewestFrame) -> None:
+        clock = PacingClock(self.plant.dt)
+        clock.start()
+        o = self.o
+        applied_seq = -1
+        last_control_ns = time.monotonic_ns()
+        tripped = False
+        watchdog_ns = o.watchdog_periods * CONTROLLER_TS * 1e9
+        next_stale_check = self.every
+        window_ns = round(self._answer_window() * 1e9)
+        fresh_in_period = False
+        events_seen = 0
+        for k in range(self.n_steps):
+            if self.stop.is_set():
+                break
+            late_ns = clock.wait()
+            now = time.monotonic_ns()
+            self.jitter.add(late_ns / 1e3)
+            published = self._publish_meas() if k % o.publish_every == 0 else -1
+            if window_ns and k % self.every == 0 and published >= 0:
+                _await_answer(controls, published, clock.deadline_ns() + window_ns)
+            frame = controls.newest
+            applying = time.monotonic_ns()
+            if frame is not None and frame.seq != applied_seq:
+                applied_seq = frame.seq
+                last_control_ns = applying
+                fresh_in_period = True
+                self.latency.add((applying - self.published.get(frame.answers, applying)) / 1e3)
+                self.control_age.add((applying - frame.send_ns) / 1e3)
+                if tripped:
+                    tripped = False
+                    self._event(EVENT_WATCHDOG_CLEAR)
+                self.plant.u = frame.u
+                self.controls_applied += 1
+            elif applied_seq >= 0 and not tripped and applying - last_control_ns > watchdog_ns:
+                tripped = True
+                self.watchdog_trips += 1
+                self.plant.u = 0.0
+                self._event(EVENT_WATCHDOG_TRIP)
+            if k >= next_stale_check:
+                self.stale_periods += not fresh_in_period
+                fresh_in_period = False
+                next_stale_check += self.every
+            self._record(k, (now - self.started_ns) / 1e9)
+            events_seen = self._scenario_events(events_seen)
+            self.plant.step()
+            self.steps_done += 1
+            done = time.monotonic_ns()
+            self.compute.add((done - now - (applying - now if window_ns else 0)) / 1e3)
+            next_deadline = clock.deadline_ns(clock.k + 1)
+            overrun = done > next_deadline
+            self.deadline.add(overrun)
+            if overrun:
+                behind = (done - next_deadline) // round(self.plant.dt * 1e9)
+                if behind > o.max_catchup:
+                    clock.reanchor(int(behind))
+                    self.skipped_steps += int(behind)
+                    self.reanchors += 1
+                    self._event(EVENT_OVERRUN_REANCHOR, float(behind))
+            self._maybe_flush(k)
+
+    def _answer_window(self) -> float:
+        """How long a sample step may wait for the control that answers its measurement.
+
+        A plant stepping at the controller's own period (the SISO plant) would otherwise apply
+        every control a whole sample late; a 1 ms plant waits at most 60 % of its step."""
+        if self.o.answer_window is not None:
+            return self.o.answer_window
+        return ANSWER_WINDOW_SISO_S if self.every == 1 else 0.6 * self.plant.dt
+
+    def _scenario_events(self, seen: int) -> int:
+        events = getattr(self.plant, "events", ())
+        while seen < len(events) and events[seen].start_s <= self.plant.time + 1e-12:
+            self._event(EVENT_SCENARIO, events[seen].start_s)
+            seen += 1
+        return seen
+
+    def _maybe_flush(self, k: int) -> None:
+        if k % max(1, round(1.0 / self.plant.dt)) == 0:  # once per plant second
+            self.telemetry.flush()
+
+    def summary(self) -> dict:
+        o = self.o
+        return {
+            "role": "emulator", "run_id": o.run_id, "scenario": o.scenario, "mode": o.mode,
+            "dt_s": self.plant.dt, "steps_planned": self.n_steps, "steps": self.steps_done,
+            "plant_time_s": self.plant.time, "controls_applied": self.controls_applied,
+            "measurements_published": self.meas_seq,
+            "deadline": self.deadline.summary(),
+            "overrun_policy": {"max_catchup_steps": o.max_catchup, "reanchors": self.reanchors,
+                               "steps_skipped": self.skipped_steps},
+            "watchdog": {"periods": o.watchdog_periods, "trips": self.watchdog_trips},
+            "timing": {"wake_jitter": self.jitter.summary(), "compute": self.compute.summary(),
+                       "loop_latency": self.latency.summary(),
+                       "control_age": self.control_age.summary()},
+            "frames": {**self.decoder.counters(), "stale": self.stale_periods},
+            "stopped_by": self.stop.signal_name or "end",
+            "realtime_warnings": o.warnings,
+        }
+
+    def finish(self) -> None:
+        """Stats, trajectory and recording: always, whatever stopped the run."""
+        o = self.o
+        try:
+            write_json(o.out / "emulator-stats.json", self.summary())
+            np.save(o.out / "emulator-trajectory.npy", self.trajectory[: self.steps_done])
+        finally:
+            self.telemetry.close()
+        print(format_table({"emulator": self.summary()}), flush=True)

@@ -1,0 +1,110 @@
+"""``upfc-hil run``: the emulator and the controller as two OS processes, supervised.
+
+Both get the same run id and prefix; the emulator listens on a free loopback port and the
+controller connects to it. A child that dies is reported with its exit code and the other is
+stopped cleanly (SIGINT, then SIGKILL after a grace period); Ctrl-C or SIGTERM stops both the
+same way. Both leave their recording and stats file in the run folder, whatever happened.
+"""
+
+import json
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+from bridge.stats import format_table
+
+GRACE_S = 10.0
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def child_commands(scenario: str, duration: float, out: Path, mode: str, run_id: str,
+                   port: int, extra_emulator: list[str], extra_controller: list[str]):
+    prefix = f"upfc-hil/{run_id}"
+    endpoint = f"tcp/127.0.0.1:{port}"
+    base = [sys.executable, "-m", "tools.cli"]
+    emulator = [*base, "emulator", "--scenario", scenario, "--duration", str(duration),
+                "--out", str(out), "--prefix", prefix, "--run-id", run_id, "--mode", mode,
+                "--listen", endpoint, *extra_emulator]
+    controller = [*base, "controller", "--out", str(out), "--prefix", prefix, "--run-id",
+                  run_id, "--mode", mode, "--connect", endpoint, *extra_controller]
+    return emulator, controller
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(GRACE_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def run_pair(scenario: str, duration: float, out: Path, mode: str = "realtime",
+             extra_emulator: list[str] | None = None,
+             extra_controller: list[str] | None = None) -> int:
+    """Start, supervise and stop both processes; returns 0 when both ended cleanly."""
+    out.mkdir(parents=True, exist_ok=True)
+    run_id = uuid.uuid4().hex[:12]
+    emulator_cmd, controller_cmd = child_commands(
+        scenario, duration, out, mode, run_id, free_port(), extra_emulator or [],
+        extra_controller or [])
+    procs = {"emulator": subprocess.Popen(emulator_cmd),
+             "controller": subprocess.Popen(controller_cmd)}
+    stopping = {"signal": None}
+
+    def on_signal(signum, _frame):
+        stopping["signal"] = signal.Signals(signum).name
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    deadline = time.monotonic() + duration + 120.0
+    try:
+        while True:
+            codes = {name: p.poll() for name, p in procs.items()}
+            if stopping["signal"] or time.monotonic() > deadline:
+                break
+            failed = [n for n, c in codes.items() if c not in (None, 0)]
+            if failed or all(c is not None for c in codes.values()):
+                break
+            if codes["emulator"] == 0 and codes["controller"] is None:
+                procs["controller"].wait(GRACE_S)  # it stops when the emulator's token goes
+            time.sleep(0.05)
+    finally:
+        for proc in procs.values():
+            _stop(proc)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    codes = {name: p.returncode for name, p in procs.items()}
+    for name, code in codes.items():
+        if code not in (0, -signal.SIGINT):
+            print(f"run: {name} exited with code {code}", file=sys.stderr)
+    print_stats(out)
+    if stopping["signal"]:
+        print(f"run: stopped by {stopping['signal']}")
+    return 0 if all(c == 0 for c in codes.values()) else 1
+
+
+def load_stats(out: Path) -> dict[str, dict]:
+    stats = {}
+    for role in ("emulator", "controller"):
+        path = out / f"{role}-stats.json"
+        if path.exists():
+            stats[role] = json.loads(path.read_text())
+    return stats
+
+
+def print_stats(out: Path) -> None:
+    stats = load_stats(out)
+    if stats:
+        print(format_table(stats))
+    else:
+        print(f"run: no stats files in {out}")
