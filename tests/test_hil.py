@@ -1,0 +1,111 @@
+"""Emulator and controller as two processes over Zenoh on loopback."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from emulator import dynamics as dyn
+from emulator.scenarios import builtin
+from tools.run import child_commands, free_port, run_pair
+from tools.simulate import simulate
+from tools.siso import SisoCase, run_siso
+
+RERUN = Path(sys.executable).with_name("rerun")
+
+
+def _verifies(path: Path) -> bool:
+    done = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True,
+                          text=True, timeout=60)
+    return done.returncode == 0
+
+
+def _stats(out: Path) -> tuple[dict, dict]:
+    return (json.loads((out / "emulator-stats.json").read_text()),
+            json.loads((out / "controller-stats.json").read_text()))
+
+
+def test_lockstep_siso_equals_batch_bit_for_bit(tmp_path):
+    assert run_pair("siso", 4.0, tmp_path, mode="lockstep") == 0
+    trajectory = np.load(tmp_path / "emulator-trajectory.npy")
+    batch = run_siso(SisoCase(seed=1, duration=4.0))
+    assert trajectory.shape[0] == batch.y.size == 200
+    np.testing.assert_array_equal(trajectory[:, 2], batch.y)  # y
+    np.testing.assert_array_equal(trajectory[:, 1], batch.u)  # u applied
+    emulator, controller = _stats(tmp_path)
+    assert emulator["controls_applied"] == controller["controls_published"] == 200
+
+
+def test_lockstep_upfc_equals_batch_bit_for_bit(tmp_path):
+    assert run_pair("I-A", 2.0, tmp_path, mode="lockstep") == 0
+    trajectory = np.load(tmp_path / "emulator-trajectory.npy")
+    batch = simulate(builtin("I-A"), "pi+st", duration=2.0)
+    assert trajectory.shape[0] == batch.data.shape[0] == 2000
+    np.testing.assert_array_equal(100.0 * trajectory[:, 2 + dyn.A_P78], batch.column("p78_mw"))
+    np.testing.assert_array_equal(trajectory[:, 2 + dyn.A_U], batch.column("delta_m_se"))
+    np.testing.assert_array_equal(trajectory[:, 2 + dyn.A_MSE], batch.column("m_se"))
+
+
+@pytest.mark.slow
+def test_realtime_run_completes_and_counts_add_up(tmp_path):
+    duration = 10.0
+    assert run_pair("I-A", duration, tmp_path) == 0
+    emulator, controller = _stats(tmp_path)
+    assert emulator["steps"] == round(duration / 1e-3)
+    assert abs(controller["cycles"] - duration / 0.02) <= 0.1 * duration / 0.02
+    assert emulator["controls_applied"] >= 0.9 * duration / 0.02
+    assert emulator["frames"]["rejected_total"] == 0
+    assert controller["frames"]["rejected_total"] == 0
+    assert controller["controls_published"] == controller["deadline"]["cycles"]
+    for name in ("emulator.rrd", "controller.rrd"):
+        assert _verifies(tmp_path / name)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_stopping_run_mid_way_leaves_valid_files(tmp_path, sig):
+    proc = subprocess.Popen([sys.executable, "-m", "tools.cli", "run", "--scenario", "I-A",
+                             "--duration", "60", "--out", str(tmp_path)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (tmp_path / "emulator.rrd").exists():
+        time.sleep(0.2)
+    time.sleep(4.0)
+    proc.send_signal(sig)
+    proc.wait(timeout=60)
+    emulator, controller = _stats(tmp_path)
+    assert 0 < emulator["steps"] < 60_000
+    assert controller["cycles"] > 0
+    for name in ("emulator.rrd", "controller.rrd"):
+        assert _verifies(tmp_path / name)
+
+
+def test_missing_peer_times_out_with_a_message(tmp_path):
+    emulator_cmd, _ = child_commands("siso", 2.0, tmp_path, "realtime", "lonely", free_port(),
+                                     ["--wait-peer", "1"], [])
+    done = subprocess.run(emulator_cmd, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 3
+    assert "no controller after 1 s" in done.stdout
+    assert json.loads((tmp_path / "emulator-stats.json").read_text())["steps"] == 0
+    assert _verifies(tmp_path / "emulator.rrd")
+
+
+def test_second_emulator_on_the_same_prefix_is_refused(tmp_path):
+    port = free_port()
+    first, _ = child_commands("siso", 3.0, tmp_path / "a", "realtime", "twin", port,
+                              ["--wait-peer", "3"], [])
+    second, _ = child_commands("siso", 3.0, tmp_path / "b", "realtime", "twin", port, [], [])
+    second = [*second[: second.index("--listen")], "--connect", f"tcp/127.0.0.1:{port}"]
+    proc = subprocess.Popen(first, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(2.0)
+        done = subprocess.run(second, capture_output=True, text=True, timeout=60)
+    finally:
+        proc.wait(timeout=60)
+    assert done.returncode == 2
+    assert "another emulator is already running" in done.stderr
