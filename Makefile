@@ -11,6 +11,7 @@ export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[dev]'
+	$(BIN)/rerun analytics disable >/dev/null 2>&1 || true
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -26,7 +27,7 @@ demo: $(STAMP)
 	$(BIN)/upfc-hil simulate I-A --controller pi+st --duration 20 --out runs/demo/I-A
 
 bench: $(STAMP)
-	$(BIN)/upfc-hil bench --out runs/bench/bench.json
+	$(BIN)/upfc-hil bench --hil 60 --out runs/bench/bench.json
 
 clean:
 	rm -rf $(VENV) .numba_cache runs .pytest_cache

@@ -7,8 +7,19 @@ sleeps until ``spin_s`` before the deadline and busy-waits the rest.
 
 import gc
 import os
+import sys
 import time
 from dataclasses import dataclass
+
+_YIELD_ABOVE_NS = 80_000
+_YIELD_SLEEP_S = 40e-6
+GIL_SWITCH_INTERVAL_S = 1e-4
+"""Forced GIL hand-over interval in the paced processes (CPython's default is 5 ms)."""
+
+
+def yield_briefly() -> None:
+    """Give the GIL to other threads for a few tens of microseconds."""
+    time.sleep(_YIELD_SLEEP_S)
 
 
 @dataclass
@@ -34,7 +45,10 @@ class PacingClock:
             time.sleep((remaining - self.spin_s * 1e9) / 1e9)
         now = time.monotonic_ns()
         while now < target:
-            time.sleep(0)  # yield the GIL: Zenoh's receive callbacks need it
+            if target - now > _YIELD_ABOVE_NS:
+                # a short blocking sleep hands the GIL to Zenoh's receive threads, which
+                # sleep(0) would not (the spinning thread takes it straight back)
+                time.sleep(_YIELD_SLEEP_S)
             now = time.monotonic_ns()
         return now - target
 
@@ -44,10 +58,13 @@ class PacingClock:
 
 
 def realtime_setup(priority: int | None, cpu: int | None, lock_memory: bool) -> list[str]:
-    """Ask for SCHED_FIFO, CPU pinning and mlockall as requested; freeze the GC.
+    """Ask for SCHED_FIFO, CPU pinning and mlockall as requested.
 
-    Returns warnings for what was asked and refused (a bench without them still runs, with
-    wake-up tails of several ms instead of tens of microseconds).
+    mlockall of a 1 GB environment takes seconds: do it before any peer waits on this process.
+    Ask for SCHED_FIFO and pinning after the Zenoh session has started its threads, which
+    would otherwise inherit both and then queue behind the paced thread's busy-wait on its
+    CPU. Returns warnings for what was asked and refused (a bench without them still runs,
+    with wake-up tails of several ms instead of tens of us).
     """
     warnings = []
     if priority is not None:
@@ -69,6 +86,12 @@ def realtime_setup(priority: int | None, cpu: int | None, lock_memory: bool) -> 
                 warnings.append(f"mlockall refused (errno {ctypes.get_errno()})")
         except OSError as exc:
             warnings.append(f"mlockall unavailable ({exc})")
+    return warnings
+
+
+def prepare_loop() -> None:
+    """Right before a paced loop: collect and freeze the GC (a loop then never pays for a full
+    collection) and shorten the GIL switch interval so Zenoh's threads get the GIL promptly."""
     gc.collect()
     gc.freeze()
-    return warnings
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)

@@ -4,8 +4,9 @@ Every frame starts with the same 32-byte header:
 ``magic "UPFC" | schema version u16 | kind u16 | sequence u64 | plant time f64 (s) |
 sender's monotonic send time u64 (ns)``. Payloads:
 
-- measurement: ``count u16 | layout u16 | pad u32 | count x f64``; by convention the first three
-  values are the controller's inputs (y, y_ref, u_applied), the rest the plant's outputs;
+- measurement: ``count u16 | layout u16 | flags u32 | count x f64``; by convention the first
+  three values are the controller's inputs (y, y_ref, u_applied), the rest the plant's
+  outputs; flag ``FLAG_SAMPLE`` marks the measurements taken at a controller sample instant;
 - control: ``answers u64 | u f64 | alpha f64 | status u32 | pad u32`` (``answers`` is the
   sequence number of the measurement this control was computed from);
 - event: ``code u32 | pad u32 | value f64``.
@@ -30,6 +31,9 @@ EVENT_BODY = struct.Struct("<IId")
 MAX_VALUES = 64
 VALUE_LIMIT = 1e6
 """|value| above this is rejected as out of range (no plant signal here is near it)."""
+
+FLAG_SAMPLE = 1
+"""Measurement flag: taken at a controller sample instant (the one the plant waits on)."""
 
 # measurement layouts
 LAYOUT_SISO = 1
@@ -80,6 +84,7 @@ class Frame:
     send_ns: int
     values: tuple[float, ...] = ()
     layout: int = 0
+    flags: int = 0
     answers: int = 0
     u: float = 0.0
     alpha: float = 0.0
@@ -92,11 +97,12 @@ def _header(kind: int, seq: int, plant_time: float, send_ns: int) -> bytes:
     return HEADER.pack(MAGIC, SCHEMA_VERSION, kind, seq, plant_time, send_ns)
 
 
-def encode_meas(seq: int, plant_time: float, send_ns: int, values, layout: int) -> bytes:
+def encode_meas(seq: int, plant_time: float, send_ns: int, values, layout: int,
+                flags: int = 0) -> bytes:
     n = len(values)
     if n > MAX_VALUES:
         raise ValueError(f"a measurement frame holds at most {MAX_VALUES} values, got {n}")
-    return (_header(KIND_MEAS, seq, plant_time, send_ns) + MEAS_HEAD.pack(n, layout, 0)
+    return (_header(KIND_MEAS, seq, plant_time, send_ns) + MEAS_HEAD.pack(n, layout, flags)
             + struct.pack(f"<{n}d", *values))
 
 
@@ -140,12 +146,12 @@ def parse(data: bytes, expected_kind: int) -> Frame:
     if kind == KIND_MEAS:
         if len(body) < MEAS_HEAD.size:
             raise FrameRejectedError("size", "measurement frame without its count")
-        n, layout, _ = MEAS_HEAD.unpack_from(body)
+        n, layout, flags = MEAS_HEAD.unpack_from(body)
         if n > MAX_VALUES or len(body) != MEAS_HEAD.size + 8 * n:
             raise FrameRejectedError("size", f"{len(body)} payload bytes for {n} values")
         values = struct.unpack_from(f"<{n}d", body, MEAS_HEAD.size)
         _finite_bounded(values, "measurement")
-        return Frame(kind, seq, plant_time, send_ns, values=values, layout=layout)
+        return Frame(kind, seq, plant_time, send_ns, values=values, layout=layout, flags=flags)
     if kind == KIND_CTRL:
         if len(body) != CTRL_BODY.size:
             raise FrameRejectedError("size", f"{len(body)} payload bytes, control needs "

@@ -4,8 +4,9 @@ Real time: wakes every Ts on an absolute grid, samples the newest measurement, r
 ``SelfTuningController.step`` (numba, GIL released) and publishes the control. Per cycle it
 records wake-up jitter, measurement age, compute and publish time, and whether the control was
 out within ``deadline`` of the wake-up deadline. A cycle without a new measurement publishes
-nothing and is counted as stale. The grid is phased once, on the first measurement, to wake
-shortly after the emulator publishes (a free-running grid would see measurements up to one
+nothing and is counted as stale. The grid is phased once, on the first measurement taken at a
+plant's controller-sample instant (``FLAG_SAMPLE``), to wake shortly after the emulator
+publishes such a one (a free-running grid would see measurements up to one
 period old). Lockstep: answers every measurement as it arrives.
 The controller is configured from the measurement layout (``controller.profiles``).
 """
@@ -15,16 +16,16 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from bridge.clock import PacingClock, realtime_setup
+from bridge.clock import PacingClock, prepare_loop, realtime_setup
 from bridge.runtime import NewestFrame, PeerMissingError, PeerWatch, StopFlag, wait_for
 from bridge.session import SessionOptions, open_session, realtime_publisher
 from bridge.stats import MissCounter, Series, format_table, write_json
 from bridge.telemetry import Telemetry
-from bridge.wire import KIND_MEAS, Frame, FrameDecoder, Keys, encode_ctrl
+from bridge.wire import FLAG_SAMPLE, KIND_MEAS, Frame, FrameDecoder, Keys, encode_ctrl
 from controller.profiles import addon_profile
 from controller.self_tuning import STATUS_NAMES, SelfTuningController
 
-PHASE_S = 0.0002
+PHASE_S = 0.0003
 """How long after a measurement's send time the controller's grid wakes up."""
 
 
@@ -99,6 +100,9 @@ class ControllerProcess:
         self.decoder = FrameDecoder(KIND_MEAS)
         exit_code = 0
         session = None
+        # mlockall first (it takes seconds), SCHED_FIFO and pinning just before the loop:
+        # Zenoh's threads, started in between, keep the normal policy and every CPU
+        o.warnings += realtime_setup(None, None, o.lock_memory)
         try:
             session = open_session(o.session)
             self.ctrl_pub = realtime_publisher(session, self.keys.ctrl)
@@ -110,9 +114,10 @@ class ControllerProcess:
                   f"{o.deadline * 1e3:g} ms; waiting for measurements on {o.prefix}", flush=True)
             wait_for(measurements.arrived, o.wait_peer_s, "measurement", self.stop)
             self._controller_for(measurements.newest)
-            o.warnings += realtime_setup(o.priority, o.cpu, o.lock_memory)
+            o.warnings += realtime_setup(o.priority, o.cpu, False)
             for w in o.warnings:
                 print(f"controller: warning: {w}", flush=True)
+            prepare_loop()
             self.started_ns = time.monotonic_ns()
             if o.mode == "lockstep":
                 self._run_lockstep(measurements, emulator)
@@ -153,6 +158,9 @@ class ControllerProcess:
         # phase: wake PHASE_S after the emulator publishes (same host: the same monotonic
         # clock), so each cycle uses a fresh measurement; the grid is ours from then on
         first = measurements.newest
+        while not (first.flags & FLAG_SAMPLE) and not self._over(emulator):
+            time.sleep(0.0005)  # phase on a sample instant of the plant
+            first = measurements.newest
         now = time.monotonic_ns()
         periods = max(0, (now - first.send_ns) // round(self.o.ts * 1e9) + 1)
         clock.start(first.send_ns + round(PHASE_S * 1e9) + (periods - 1) * round(self.o.ts * 1e9))

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bridge.clock import PacingClock, realtime_setup
+from bridge.clock import PacingClock, prepare_loop, realtime_setup, yield_briefly
 from bridge.runtime import NewestFrame, PeerMissingError, PeerWatch, StopFlag, wait_for
 from bridge.session import SessionOptions, open_session, realtime_publisher
 from bridge.stats import MissCounter, Series, format_table, write_json
@@ -34,6 +34,7 @@ from bridge.wire import (
     EVENT_STOP,
     EVENT_WATCHDOG_CLEAR,
     EVENT_WATCHDOG_TRIP,
+    FLAG_SAMPLE,
     KIND_CTRL,
     LAYOUT_SISO,
     LAYOUT_TWO_AREA,
@@ -56,12 +57,12 @@ ANSWER_WINDOW_SISO_S = 0.005
 
 
 def _await_answer(controls: NewestFrame, seq: int, until_ns: int) -> None:
-    """Spin (yielding the GIL to Zenoh's threads) until ``seq`` is answered or ``until_ns``."""
+    """Poll (yielding the GIL to Zenoh's threads) until ``seq`` is answered or ``until_ns``."""
     while time.monotonic_ns() < until_ns:
         frame = controls.newest
         if frame is not None and frame.answers >= seq:
             return
-        time.sleep(0)
+        yield_briefly()
 
 
 @dataclass
@@ -127,11 +128,12 @@ class Emulator:
     def _check_control(self, frame: Frame) -> str | None:
         return None if frame.answers in self.published else "unknown_answer"
 
-    def _publish_meas(self) -> int:
+    def _publish_meas(self, sample: bool) -> int:
         values = (*self.plant.controller_inputs(), *self.plant.measurement())
         seq = self.meas_seq
         now = time.monotonic_ns()
-        self.meas_pub.put(encode_meas(seq, self.plant.time, now, values, self.layout))
+        self.meas_pub.put(encode_meas(seq, self.plant.time, now, values, self.layout,
+                                      FLAG_SAMPLE if sample else 0))
         self.published[seq] = now
         self.published.pop(seq - _PUBLISHED_KEEP, None)
         self.meas_seq += 1
@@ -153,6 +155,9 @@ class Emulator:
         self.decoder = FrameDecoder(KIND_CTRL)
         exit_code = 0
         session = None
+        # mlockall first (it takes seconds), SCHED_FIFO and pinning just before the loop:
+        # Zenoh's threads, started in between, keep the normal policy and every CPU
+        o.warnings += realtime_setup(None, None, o.lock_memory)
         try:
             session = open_session(o.session)
             self.meas_pub = realtime_publisher(session, self.keys.meas)
@@ -168,9 +173,10 @@ class Emulator:
                   f"{o.duration:g} s; waiting for the controller on {o.prefix}", flush=True)
             wait_for(controller.present, o.wait_peer_s, "controller", self.stop)
             self._warm_up()
-            o.warnings += realtime_setup(o.priority, o.cpu, o.lock_memory)
+            o.warnings += realtime_setup(o.priority, o.cpu, False)
             for w in o.warnings:
                 print(f"emulator: warning: {w}", flush=True)
+            prepare_loop()
             self._event(EVENT_START)
             self.started_ns = time.monotonic_ns()
             if o.mode == "lockstep":
@@ -223,7 +229,7 @@ class Emulator:
             if self.stop.is_set():
                 break
             if k % self.every == 0:
-                seq = self._publish_meas()
+                seq = self._publish_meas(sample=True)
                 while True:
                     try:
                         frame = controls.queue.get(timeout=self.o.wait_peer_s)
@@ -258,8 +264,9 @@ class Emulator:
             late_ns = clock.wait()
             now = time.monotonic_ns()
             self.jitter.add(late_ns / 1e3)
-            published = self._publish_meas() if k % o.publish_every == 0 else -1
-            if window_ns and k % self.every == 0 and published >= 0:
+            sample = k % self.every == 0
+            published = self._publish_meas(sample) if sample or k % o.publish_every == 0 else -1
+            if window_ns and sample:
                 _await_answer(controls, published, clock.deadline_ns() + window_ns)
             frame = controls.newest
             applying = time.monotonic_ns()
@@ -305,10 +312,10 @@ class Emulator:
         """How long a sample step may wait for the control that answers its measurement.
 
         A plant stepping at the controller's own period (the SISO plant) would otherwise apply
-        every control a whole sample late; a 1 ms plant waits at most 60 % of its step."""
+        every control a whole sample late; a 1 ms plant waits at most 80 % of its step."""
         if self.o.answer_window is not None:
             return self.o.answer_window
-        return ANSWER_WINDOW_SISO_S if self.every == 1 else 0.6 * self.plant.dt
+        return ANSWER_WINDOW_SISO_S if self.every == 1 else 0.8 * self.plant.dt
 
     def _scenario_events(self, seen: int) -> int:
         events = getattr(self.plant, "events", ())

@@ -14,6 +14,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -171,13 +172,85 @@ def jit_bench() -> dict:
             "within_target": times[0] <= JIT_TARGET_COLD_S and times[1] <= JIT_TARGET_WARM_S}
 
 
-def run_bench(repeats: int = 5, jit: bool = True) -> dict:
-    """Everything: controller, plant, and (unless ``jit`` is False) JIT start-up."""
+RT_PRIORITY = 80
+HIL_DEADLINE_S = 0.002
+_BUSY = ("import os, sys, time\n"
+         "os.sched_setaffinity(0, {int(sys.argv[1])})\n"
+         "end = time.monotonic() + float(sys.argv[2])\n"
+         "while time.monotonic() < end:\n"
+         "    pass\n")
+
+
+def _hil_figures(out) -> dict:
+    from tools.run import load_stats
+
+    stats = load_stats(out)
+    emulator, controller = stats["emulator"], stats["controller"]
+
+    def pick(series, keys=("p50_us", "p99_us", "p99.9_us", "max_us")):
+        return {k: series.get(k) for k in keys}
+
+    return {
+        "emulator_steps": emulator["steps"],
+        "emulator_overruns": emulator["deadline"]["misses"],
+        "emulator_steps_skipped": emulator["overrun_policy"]["steps_skipped"],
+        "controller_cycles": controller["cycles"],
+        "controller_misses": controller["deadline"]["misses"],
+        "watchdog_trips": emulator["watchdog"]["trips"],
+        "emulator_wake_jitter_us": pick(emulator["timing"]["wake_jitter"]),
+        "controller_wake_jitter_us": pick(controller["timing"]["wake_jitter"]),
+        "loop_latency_us": pick(emulator["timing"]["loop_latency"]),
+        "realtime_warnings": emulator["realtime_warnings"] + controller["realtime_warnings"],
+    }
+
+
+def hil_bench(duration: float = 60.0) -> dict:
+    """Real-time I-A runs with SCHED_FIFO, pinning and mlockall, idle and with the controller's
+    core loaded by a bounded busy process, beside raw UDP and Zenoh ping-pongs."""
+    from tools.pingpong import udp_pingpong, zenoh_pingpong
+    from tools.run import run_pair
+
+    rt = ["--rt-priority", str(RT_PRIORITY), "--mlock"]
+    result = {"duration_s": duration, "deadline_s": HIL_DEADLINE_S,
+              "udp_pingpong": udp_pingpong(priority=RT_PRIORITY),
+              "zenoh_pingpong": zenoh_pingpong(priority=RT_PRIORITY)}
+    with tempfile.TemporaryDirectory() as tmp:
+        for case in ("idle", "loaded"):
+            out = Path(tmp) / case
+            busy = None
+            if case == "loaded":
+                busy = subprocess.Popen([sys.executable, "-c", _BUSY, "1",
+                                         str(duration + 30)])
+            try:
+                code = run_pair("I-A", duration, out, extra_emulator=[*rt, "--cpu", "0"],
+                                extra_controller=[*rt, "--cpu", "1", "--deadline",
+                                                  str(HIL_DEADLINE_S)], quiet=True)
+            finally:
+                if busy is not None:
+                    busy.kill()
+                    busy.wait()
+            result[case] = {"exit_code": code, **_hil_figures(out)}
+    idle = result["idle"]
+    zenoh_p99 = result["zenoh_pingpong"]["p99_us"]
+    result["targets"] = {
+        "idle_zero_overruns": idle["emulator_overruns"] == 0,
+        "idle_zero_misses": idle["controller_misses"] == 0,
+        "loop_latency_p99_over_zenoh_p99": idle["loop_latency_us"]["p99_us"] / zenoh_p99,
+        "loop_latency_within_1_5x": idle["loop_latency_us"]["p99_us"] <= 1.5 * zenoh_p99,
+    }
+    return result
+
+
+def run_bench(repeats: int = 5, jit: bool = True, hil_s: float = 0.0) -> dict:
+    """Controller and plant; JIT start-up unless ``jit`` is False; real-time HIL runs of
+    ``hil_s`` seconds when positive."""
     result = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                           "processor": platform.machine()},
               "controller": controller_bench(repeats), "plant": plant_bench(repeats)}
     if jit:
         result["jit"] = jit_bench()
+    if hil_s > 0:
+        result["hil"] = hil_bench(hil_s)
     return result
 
 

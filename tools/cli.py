@@ -196,7 +196,7 @@ def _cmd_stats(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from tools.bench import run_bench
 
-    result = run_bench(repeats=args.repeats, jit=not args.no_jit)
+    result = run_bench(repeats=args.repeats, jit=not args.no_jit, hil_s=args.hil)
     text = json.dumps(result, indent=2) + "\n"
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -318,7 +318,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="passes over the 60 s SISO trace (5)")
     bench.add_argument("--out", type=Path, help="also write the JSON here")
     bench.add_argument("--no-jit", action="store_true",
-                       help="skip the cold/warm JIT start-up measurement (~1 min)")
+                       help="skip the cold/warm JIT start-up measurement (~10 s)")
+    bench.add_argument("--hil", type=float, default=0.0, metavar="S",
+                       help="also run the real-time HIL benchmark, S seconds per case "
+                            "(idle, loaded); make bench uses 60")
     bench.set_defaults(func=_cmd_bench)
     return parser
 

@@ -51,15 +51,22 @@ def _stop(proc: subprocess.Popen) -> None:
 
 def run_pair(scenario: str, duration: float, out: Path, mode: str = "realtime",
              extra_emulator: list[str] | None = None,
-             extra_controller: list[str] | None = None) -> int:
-    """Start, supervise and stop both processes; returns 0 when both ended cleanly."""
+             extra_controller: list[str] | None = None, quiet: bool = False) -> int:
+    """Start, supervise and stop both processes; returns 0 when both ended cleanly.
+
+    ``quiet`` sends the children's output to ``emulator.log`` and ``controller.log`` in
+    ``out`` and prints nothing (for benchmarks that print JSON)."""
     out.mkdir(parents=True, exist_ok=True)
     run_id = uuid.uuid4().hex[:12]
     emulator_cmd, controller_cmd = child_commands(
         scenario, duration, out, mode, run_id, free_port(), extra_emulator or [],
         extra_controller or [])
-    procs = {"emulator": subprocess.Popen(emulator_cmd),
-             "controller": subprocess.Popen(controller_cmd)}
+    logs = {role: (out / f"{role}.log").open("w") if quiet else None
+            for role in ("emulator", "controller")}
+    procs = {"emulator": subprocess.Popen(emulator_cmd, stdout=logs["emulator"],
+                                          stderr=subprocess.STDOUT if quiet else None),
+             "controller": subprocess.Popen(controller_cmd, stdout=logs["controller"],
+                                            stderr=subprocess.STDOUT if quiet else None)}
     stopping = {"signal": None}
 
     def on_signal(signum, _frame):
@@ -76,18 +83,27 @@ def run_pair(scenario: str, duration: float, out: Path, mode: str = "realtime",
             if failed or all(c is not None for c in codes.values()):
                 break
             if codes["emulator"] == 0 and codes["controller"] is None:
-                procs["controller"].wait(GRACE_S)  # it stops when the emulator's token goes
+                try:  # it stops by itself when the emulator's liveliness token goes
+                    procs["controller"].wait(GRACE_S)
+                except subprocess.TimeoutExpired:
+                    print("run: the controller did not stop after the emulator; stopping it",
+                          file=sys.stderr)
+                break
             time.sleep(0.05)
     finally:
         for proc in procs.values():
             _stop(proc)
         for s, handler in previous.items():
             signal.signal(s, handler)
+        for log in logs.values():
+            if log is not None:
+                log.close()
     codes = {name: p.returncode for name, p in procs.items()}
     for name, code in codes.items():
         if code not in (0, -signal.SIGINT):
             print(f"run: {name} exited with code {code}", file=sys.stderr)
-    print_stats(out)
+    if not quiet:
+        print_stats(out)
     if stopping["signal"]:
         print(f"run: stopped by {stopping['signal']}")
     return 0 if all(c == 0 for c in codes.values()) else 1

@@ -1,0 +1,115 @@
+"""Raw round trips on loopback, the yardsticks of the HIL loop latency: UDP and Zenoh.
+
+Each runs an echo in a child process and times ``count`` back-to-back 64-byte round trips from
+this one; both are bounded in count and time, and the child is stopped by PID.
+"""
+
+import json
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+_UDP_ECHO = """
+import socket, sys
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.bind(("127.0.0.1", 0))
+print(s.getsockname()[1], flush=True)
+s.settimeout(30)
+for _ in range(int(sys.argv[1])):
+    data, peer = s.recvfrom(128)
+    s.sendto(data, peer)
+"""
+
+_ZENOH_ECHO = """
+import sys
+from bridge.session import SessionOptions, open_session, realtime_publisher
+opts = SessionOptions(listen=(sys.argv[2],))
+with open_session(opts) as session:
+    pong = realtime_publisher(session, "pingpong/pong")
+    sub = session.declare_subscriber("pingpong/ping")
+    print("ready", flush=True)
+    for _ in range(int(sys.argv[1])):
+        sample = sub.recv()
+        pong.put(sample.payload.to_bytes())
+"""
+
+
+def _summary(ns: np.ndarray) -> dict:
+    us = ns / 1e3
+    return {"n": int(us.size), "p50_us": float(np.percentile(us, 50)),
+            "p99_us": float(np.percentile(us, 99)), "p999_us": float(np.percentile(us, 99.9)),
+            "max_us": float(us.max())}
+
+
+def _rt(priority: int | None) -> None:
+    if priority is not None:
+        try:
+            import os
+
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except OSError:
+            pass
+
+
+def udp_pingpong(count: int = 5000, priority: int | None = None) -> dict:
+    echo = subprocess.Popen([sys.executable, "-c", _UDP_ECHO, str(count)],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        port = int(echo.stdout.readline())
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.settimeout(5)
+        payload = b"x" * 64
+        _rt(priority)
+        times = np.empty(count, dtype=np.int64)
+        for k in range(count):
+            start = time.monotonic_ns()
+            sock.sendto(payload, ("127.0.0.1", port))
+            sock.recvfrom(128)
+            times[k] = time.monotonic_ns() - start
+        sock.close()
+        return _summary(times)
+    finally:
+        echo.kill()
+        echo.wait()
+
+
+def zenoh_pingpong(count: int = 5000, priority: int | None = None) -> dict:
+    from bridge.session import SessionOptions, open_session, realtime_publisher
+    from tools.run import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    echo = subprocess.Popen([sys.executable, "-c", _ZENOH_ECHO, str(count + 100), endpoint],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        if echo.stdout.readline().strip() != "ready":
+            raise RuntimeError("zenoh echo did not start")
+        with open_session(SessionOptions(connect=(endpoint,))) as session:
+            ping = realtime_publisher(session, "pingpong/ping")
+            pong = session.declare_subscriber("pingpong/pong")
+            payload = b"x" * 64
+            deadline = time.monotonic() + 10
+            while time.monotonic() < deadline:  # until the link is up
+                ping.put(payload)
+                if pong.try_recv() is not None:
+                    break
+                time.sleep(0.01)
+            while pong.try_recv() is not None:
+                pass
+            _rt(priority)
+            times = np.empty(count, dtype=np.int64)
+            for k in range(count):
+                start = time.monotonic_ns()
+                ping.put(payload)
+                pong.recv()
+                times[k] = time.monotonic_ns() - start
+        return _summary(times)
+    finally:
+        echo.kill()
+        echo.wait()
+
+
+if __name__ == "__main__":
+    print(json.dumps({"udp": udp_pingpong(), "zenoh": zenoh_pingpong()}, indent=2))
