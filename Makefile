@@ -23,8 +23,7 @@ test: lint
 	$(BIN)/python -m pytest
 
 demo: $(STAMP)
-	$(BIN)/upfc-hil siso --duration 60 --seed 1 --out runs/demo
-	$(BIN)/upfc-hil simulate I-A --controller pi+st --duration 20 --out runs/demo/I-A
+	$(BIN)/upfc-hil run --scenario I-A --duration 20 --out runs/demo
 
 bench: $(STAMP)
 	$(BIN)/upfc-hil bench --hil 60 --out runs/bench/bench.json

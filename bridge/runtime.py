@@ -7,6 +7,7 @@ queue it); they never block and never call Zenoh. The paced loop reads the newes
 import queue
 import signal
 import threading
+import time
 from collections.abc import Callable
 
 import zenoh
@@ -45,20 +46,18 @@ class NewestFrame:
                  check: Callable[[Frame], str | None] | None = None) -> None:
         self.decoder = decoder
         self.newest: Frame | None = None
+        self.arrived_ns = 0
+        """Local monotonic time of the newest frame's arrival."""
         self.arrived = threading.Event()
         self.queue: queue.Queue[Frame] | None = queue.Queue() if keep_all else None
         self._check = check
         self._subscriber = session.declare_subscriber(key, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        frame = self.decoder.decode(sample.payload.to_bytes())
+        frame = self.decoder.decode(sample.payload.to_bytes(), self._check)
         if frame is None:
             return
-        if self._check is not None:
-            reason = self._check(frame)
-            if reason is not None:
-                self.decoder.reject(reason)
-                return
+        self.arrived_ns = time.monotonic_ns()
         self.newest = frame
         if self.queue is not None:
             self.queue.put(frame)

@@ -46,8 +46,8 @@ EVENT_NAMES = {EVENT_START: "start", EVENT_STOP: "stop", EVENT_WATCHDOG_TRIP: "w
                EVENT_WATCHDOG_CLEAR: "watchdog_clear", EVENT_SCENARIO: "scenario_event",
                EVENT_OVERRUN_REANCHOR: "overrun_reanchor"}
 
-REJECT_REASONS = ("size", "magic", "version", "kind", "nonfinite", "range", "replayed",
-                  "unknown_answer")
+REJECT_REASONS = ("size", "magic", "version", "kind", "nonfinite", "range", "duplicate",
+                  "out_of_order", "unknown_answer")
 
 
 @dataclass(frozen=True)
@@ -178,8 +178,12 @@ class FrameDecoder:
     """Frames skipped between accepted ones (lost or never sent)."""
     last_seq: int = -1
 
-    def decode(self, data: bytes) -> Frame | None:
-        """The frame, or None when it was rejected (and counted)."""
+    def decode(self, data: bytes, check=None) -> Frame | None:
+        """The frame, or None when it was rejected (and counted).
+
+        ``check(frame)`` may return a rejection reason of the caller's (such as a control
+        answering a measurement never sent); a frame it rejects does not advance the
+        sequence, so a foreign frame cannot shut out the genuine stream."""
         try:
             frame = parse(data, self.expected_kind)
         except FrameRejectedError as exc:
@@ -189,17 +193,17 @@ class FrameDecoder:
             self.rejected["size"] += 1
             return None
         if frame.seq <= self.last_seq:
-            self.rejected["replayed"] += 1
+            self.rejected["duplicate" if frame.seq == self.last_seq else "out_of_order"] += 1
+            return None
+        reason = None if check is None else check(frame)
+        if reason is not None:
+            self.rejected[reason] += 1
             return None
         if self.last_seq >= 0:
             self.gaps += frame.seq - self.last_seq - 1
         self.last_seq = frame.seq
         self.accepted += 1
         return frame
-
-    def reject(self, reason: str) -> None:
-        """Count a rejection decided by the caller (such as a control answering nothing)."""
-        self.rejected[reason] += 1
 
     def restart(self) -> None:
         """The peer restarted: accept its sequence from 0 again."""

@@ -26,6 +26,9 @@ from controller.profiles import addon_profile
 from controller.self_tuning import STATUS_NAMES, SelfTuningController
 
 PHASE_S = 0.0003
+SILENCE_S = 1.0
+"""In real time, no measurement for this long means the emulator is gone (a fallback to its
+liveliness token, which a loaded machine can deliver late)."""
 """How long after a measurement's send time the controller's grid wakes up."""
 
 
@@ -66,6 +69,7 @@ class ControllerProcess:
         self.ctrl_seq = 0
         self.ctl: SelfTuningController | None = None
         self.layout = 0
+        self.silent_stop = False
 
     def _controller_for(self, frame: Frame) -> SelfTuningController:
         if self.ctl is None:
@@ -136,14 +140,20 @@ class ControllerProcess:
                 session.close()
         return exit_code
 
-    def _over(self, emulator: PeerWatch) -> bool:
+    def _over(self, emulator: PeerWatch, measurements: NewestFrame | None = None) -> bool:
         if self.stop.is_set() or emulator.gone.is_set():
             return True
+        if measurements is not None:
+            silence = (time.monotonic_ns() - measurements.arrived_ns) / 1e9
+            limit = self.o.wait_peer_s if self.o.mode == "lockstep" else SILENCE_S
+            if silence > limit:
+                self.silent_stop = True
+                return True
         elapsed = (time.monotonic_ns() - self.started_ns) / 1e9
         return self.o.duration is not None and elapsed >= self.o.duration
 
     def _run_lockstep(self, measurements: NewestFrame, emulator: PeerWatch) -> None:
-        while not self._over(emulator):
+        while not self._over(emulator, measurements):
             try:
                 frame = measurements.queue.get(timeout=0.05)
             except queue.Empty:
@@ -166,7 +176,7 @@ class ControllerProcess:
         clock.start(first.send_ns + round(PHASE_S * 1e9) + (periods - 1) * round(self.o.ts * 1e9))
         used_seq = -1
         deadline_ns = self.o.deadline * 1e9
-        while not self._over(emulator):
+        while not self._over(emulator, measurements):
             late = clock.wait()
             woke = clock.deadline_ns()
             self.jitter.add(late / 1e3)
@@ -189,8 +199,9 @@ class ControllerProcess:
             self._maybe_flush()
 
     def _maybe_flush(self) -> None:
-        if self.cycles % max(1, round(1.0 / self.o.ts)) == 0:
+        if self.cycles % max(1, round(1.0 / self.o.ts)) == 0:  # once a second
             self.telemetry.flush()
+            write_json(self.o.out / "controller-stats.json", self.summary())
 
     def summary(self) -> dict:
         o = self.o
@@ -206,7 +217,8 @@ class ControllerProcess:
             "controller": None if ctl is None else {
                 "layout": self.layout, "counters": ctl.counters,
                 "theta": [float(v) for v in ctl.theta], "alpha": ctl.alpha},
-            "stopped_by": self.stop.signal_name or "end",
+            "stopped_by": self.stop.signal_name or ("emulator silent" if self.silent_stop
+                                                    else "end"),
             "realtime_warnings": o.warnings,
         }
 

@@ -295,7 +295,14 @@ class Emulator:
             self.plant.step()
             self.steps_done += 1
             done = time.monotonic_ns()
-            self.compute.add((done - now - (applying - now if window_ns else 0)) / 1e3)
+            compute_us = (done - now - (applying - now if window_ns else 0)) / 1e3
+            self.compute.add(compute_us)
+            if k % o.record_every == 0:
+                latency = 0.0 if frame is None else (
+                    applying - self.published.get(frame.answers, applying)) / 1e3
+                self.telemetry.add("timing/emulator", self.plant.time,
+                                   (now - self.started_ns) / 1e9,
+                                   (late_ns / 1e3, compute_us, latency))
             next_deadline = clock.deadline_ns(clock.k + 1)
             overrun = done > next_deadline
             self.deadline.add(overrun)
@@ -327,6 +334,7 @@ class Emulator:
     def _maybe_flush(self, k: int) -> None:
         if k % max(1, round(1.0 / self.plant.dt)) == 0:  # once per plant second
             self.telemetry.flush()
+            write_json(self.o.out / "emulator-stats.json", self.summary())
 
     def summary(self) -> dict:
         o = self.o

@@ -1,15 +1,20 @@
 """Emulator and controller as two processes over Zenoh on loopback."""
 
 import json
+import math
 import signal
+import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from bridge.session import SessionOptions, open_session
+from bridge.wire import Keys, encode_ctrl, encode_meas
 from emulator import dynamics as dyn
 from emulator.scenarios import builtin
 from tools.run import child_commands, free_port, run_pair
@@ -109,3 +114,54 @@ def test_second_emulator_on_the_same_prefix_is_refused(tmp_path):
         proc.wait(timeout=60)
     assert done.returncode == 2
     assert "another emulator is already running" in done.stderr
+
+
+def test_endpoint_that_cannot_be_bound(tmp_path):
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        emulator_cmd, _ = child_commands("siso", 2.0, tmp_path, "realtime", "bound", port, [], [])
+        done = subprocess.run(emulator_cmd, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert "cannot open the zenoh session" in done.stderr
+
+
+@pytest.mark.slow
+def test_foreign_frames_are_rejected_and_counted(tmp_path):
+    """Garbage on both keys and controls answering nothing, during a lockstep run."""
+    port, controller_port = free_port(), free_port()
+    controller_endpoint = f"tcp/127.0.0.1:{controller_port}"
+    emulator_cmd, controller_cmd = child_commands("I-A", 6.0, tmp_path, "lockstep", "rogue",
+                                                  port, [], ["--listen", controller_endpoint])
+    procs = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL) for cmd in
+             (emulator_cmd, controller_cmd)]
+    try:
+        options = SessionOptions(connect=(f"tcp/127.0.0.1:{port}", controller_endpoint))
+        with open_session(options) as session:
+            keys = Keys("upfc-hil/rogue")
+            seen = threading.Event()
+            watcher = session.declare_subscriber(keys.meas, lambda _sample: seen.set())
+            assert seen.wait(60), "the run never started"
+            watcher.undeclare()
+            meas = session.declare_publisher(keys.meas)
+            ctrl = session.declare_publisher(keys.ctrl)
+            for k in range(50):
+                meas.put(bytes([k]) * (k + 1))
+                ctrl.put(encode_ctrl(10**12 + k, 0.0, 0, 10**12 + k, 0.1, 0.9, 1))
+                ctrl.put(encode_meas(k, 0.0, 0, [math.nan], 2))
+            time.sleep(0.5)
+    finally:
+        for proc in procs:
+            proc.wait(timeout=120)
+    emulator, controller = _stats(tmp_path)
+    assert all(p.returncode == 0 for p in procs)
+    assert emulator["steps"] == 6000
+    assert emulator["frames"]["rejected"]["unknown_answer"] + \
+        emulator["frames"]["rejected"]["out_of_order"] >= 50
+    assert emulator["frames"]["rejected"]["kind"] == 50
+    assert controller["frames"]["rejected_total"] >= 50
+    # and the trajectory is the clean batch run's, bit for bit
+    trajectory = np.load(tmp_path / "emulator-trajectory.npy")
+    batch = simulate(builtin("I-A"), "pi+st", duration=6.0)
+    np.testing.assert_array_equal(100.0 * trajectory[:, 2 + dyn.A_P78], batch.column("p78_mw"))

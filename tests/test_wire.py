@@ -86,12 +86,13 @@ def test_header_checks_and_sequence_order():
     assert decoder.decode(wrong_magic) is None
     assert decoder.decode(encode_ctrl(7, 0.0, 0, 1, 0.0, 1.0, 1)) is None  # a control here
     assert decoder.decode(good) is not None
-    assert decoder.decode(good) is None  # replayed
+    assert decoder.decode(good) is None  # a duplicate
     assert decoder.decode(encode_meas(3, 0.0, 0, [1.0], 1)) is None  # out of order
     assert decoder.decode(encode_meas(9, 0.0, 0, [1.0], 1)) is not None
     c = decoder.counters()
     assert c["rejected"]["version"] == 1 and c["rejected"]["magic"] == 1
-    assert c["rejected"]["kind"] == 1 and c["rejected"]["replayed"] == 2
+    assert c["rejected"]["kind"] == 1
+    assert c["rejected"]["duplicate"] == 1 and c["rejected"]["out_of_order"] == 1
     assert c["accepted"] == 2 and c["gaps"] == 3
     decoder.restart()
     assert decoder.decode(encode_meas(0, 0.0, 0, [1.0], 1)) is not None

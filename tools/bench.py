@@ -38,7 +38,7 @@ _JIT_PROBE = (
     "import time; t = time.perf_counter()\n"
     "from emulator.scenarios import builtin\n"
     "from tools.simulate import simulate\n"
-    "simulate(builtin('I-A'), 'pi+st', duration=0.1)\n"
+    "simulate(builtin('I-A'), 'pi+st', duration=1.5)\n"
     "print(time.perf_counter() - t)\n"
 )
 
@@ -185,6 +185,8 @@ def _hil_figures(out) -> dict:
     from tools.run import load_stats
 
     stats = load_stats(out)
+    if set(stats) != {"emulator", "controller"}:
+        return {"error": f"stats files missing: found {sorted(stats)}"}
     emulator, controller = stats["emulator"], stats["controller"]
 
     def pick(series, keys=("p50_us", "p99_us", "p99.9_us", "max_us")):
@@ -231,6 +233,9 @@ def hil_bench(duration: float = 60.0) -> dict:
                     busy.wait()
             result[case] = {"exit_code": code, **_hil_figures(out)}
     idle = result["idle"]
+    if "error" in idle:
+        result["targets"] = {"error": idle["error"]}
+        return result
     zenoh_p99 = result["zenoh_pingpong"]["p99_us"]
     result["targets"] = {
         "idle_zero_overruns": idle["emulator_overruns"] == 0,
