@@ -11,6 +11,7 @@ import sys
 import time
 from dataclasses import dataclass
 
+_MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4
 _YIELD_ABOVE_NS = 80_000
 _YIELD_SLEEP_S = 40e-6
 GIL_SWITCH_INTERVAL_S = 1e-4
@@ -60,7 +61,7 @@ class PacingClock:
 def realtime_setup(priority: int | None, cpu: int | None, lock_memory: bool) -> list[str]:
     """Ask for SCHED_FIFO, CPU pinning and mlockall as requested.
 
-    mlockall of a 1 GB environment takes seconds: do it before any peer waits on this process.
+    Lock memory before any peer waits on this process (it can still take a moment).
     Ask for SCHED_FIFO and pinning after the Zenoh session has started its threads, which
     would otherwise inherit both and then queue behind the paced thread's busy-wait on its
     CPU. Returns warnings for what was asked and refused (a bench without them still runs,
@@ -82,7 +83,10 @@ def realtime_setup(priority: int | None, cpu: int | None, lock_memory: bool) -> 
             import ctypes
 
             libc = ctypes.CDLL("libc.so.6", use_errno=True)
-            if libc.mlockall(3) != 0:  # MCL_CURRENT | MCL_FUTURE
+            # MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT: lock pages as they are touched. Without
+            # ONFAULT mlockall faults in the whole 1 GB environment first: measured 5 s idle,
+            # and more than 20 s with the other core busy (the peer gave up waiting)
+            if libc.mlockall(_MCL_CURRENT | _MCL_FUTURE | _MCL_ONFAULT) != 0:
                 warnings.append(f"mlockall refused (errno {ctypes.get_errno()})")
         except OSError as exc:
             warnings.append(f"mlockall unavailable ({exc})")

@@ -104,3 +104,21 @@ def wait_for(event: threading.Event, timeout_s: float, what: str, stop: StopFlag
         if waited >= timeout_s:
             raise PeerMissingError(f"no {what} after {timeout_s:g} s: is the other process "
                                    f"running on the same prefix and endpoints?")
+
+
+def guarded(role: str, body: Callable[[], None], finish: Callable[[], None]) -> int:
+    """Run a process's ``body``; ``finish`` (stats, recording) always runs afterwards.
+
+    A peer that never appears is a message and exit code 3; SIGINT/SIGTERM (the StopFlag,
+    or a KeyboardInterrupt raised while waiting) is a normal end; anything else propagates
+    after ``finish``."""
+    try:
+        body()
+        return 0
+    except PeerMissingError as exc:
+        print(f"{role}: {exc}", flush=True)
+        return 3
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        finish()

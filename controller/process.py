@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from bridge.clock import PacingClock, prepare_loop, realtime_setup
-from bridge.runtime import NewestFrame, PeerMissingError, PeerWatch, StopFlag, wait_for
+from bridge.runtime import NewestFrame, PeerWatch, StopFlag, guarded, wait_for
 from bridge.session import SessionOptions, open_session, realtime_publisher
 from bridge.stats import MissCounter, Series, format_table, write_json
 from bridge.telemetry import Telemetry
@@ -102,13 +102,14 @@ class ControllerProcess:
             "controller/theta": ["a1", "a2", "a3", "b1", "b2", "b3"],
             "timing/controller": ["wake jitter", "measurement age", "compute"]})
         self.decoder = FrameDecoder(KIND_MEAS)
-        exit_code = 0
-        session = None
         # mlockall first (it takes seconds), SCHED_FIFO and pinning just before the loop:
         # Zenoh's threads, started in between, keep the normal policy and every CPU
         o.warnings += realtime_setup(None, None, o.lock_memory)
-        try:
-            session = open_session(o.session)
+        return guarded("controller", self._session, self.finish)
+
+    def _session(self) -> None:
+        o = self.o
+        with open_session(o.session) as session:
             self.ctrl_pub = realtime_publisher(session, self.keys.ctrl)
             token = session.liveliness().declare_token(self.keys.alive("controller"))
             measurements = NewestFrame(session, self.keys.meas, self.decoder,
@@ -129,16 +130,6 @@ class ControllerProcess:
                 self._run_realtime(measurements, emulator)
             token.undeclare()
             measurements.undeclare()
-        except PeerMissingError as exc:
-            print(f"controller: {exc}", flush=True)
-            exit_code = 3
-        except KeyboardInterrupt:
-            pass
-        finally:
-            self.finish()
-            if session is not None:
-                session.close()
-        return exit_code
 
     def _over(self, emulator: PeerWatch, measurements: NewestFrame | None = None) -> bool:
         if self.stop.is_set() or emulator.gone.is_set():

@@ -23,7 +23,14 @@ from pathlib import Path
 import numpy as np
 
 from bridge.clock import PacingClock, prepare_loop, realtime_setup, yield_briefly
-from bridge.runtime import NewestFrame, PeerMissingError, PeerWatch, StopFlag, wait_for
+from bridge.runtime import (
+    NewestFrame,
+    PeerMissingError,
+    PeerWatch,
+    StopFlag,
+    guarded,
+    wait_for,
+)
 from bridge.session import SessionOptions, open_session, realtime_publisher
 from bridge.stats import MissCounter, Series, format_table, write_json
 from bridge.telemetry import Telemetry
@@ -153,13 +160,14 @@ class Emulator:
             "plant/voltages": ["V7", "V_dc"],
             "timing/emulator": ["wake jitter", "step compute", "loop latency"]})
         self.decoder = FrameDecoder(KIND_CTRL)
-        exit_code = 0
-        session = None
         # mlockall first (it takes seconds), SCHED_FIFO and pinning just before the loop:
         # Zenoh's threads, started in between, keep the normal policy and every CPU
         o.warnings += realtime_setup(None, None, o.lock_memory)
-        try:
-            session = open_session(o.session)
+        return guarded("emulator", self._session, self.finish)
+
+    def _session(self) -> None:
+        o = self.o
+        with open_session(o.session) as session:
             self.meas_pub = realtime_publisher(session, self.keys.meas)
             self.event_pub = realtime_publisher(session, self.keys.event)
             others = PeerWatch(session, self.keys.alive("emulator"))
@@ -186,16 +194,6 @@ class Emulator:
             self._event(EVENT_STOP)
             token.undeclare()
             controls.undeclare()
-        except PeerMissingError as exc:
-            print(f"emulator: {exc}", flush=True)
-            exit_code = 3
-        except KeyboardInterrupt:
-            pass
-        finally:
-            self.finish()
-            if session is not None:
-                session.close()
-        return exit_code
 
     def _output_names(self) -> list[str]:
         return ["y", "y_ref"] if self.layout == LAYOUT_SISO else ["P78 (MW)", "UPFC line P (MW)"]
