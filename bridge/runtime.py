@@ -12,6 +12,7 @@ from collections.abc import Callable
 
 import zenoh
 
+from bridge.session import SessionOptions, open_session
 from bridge.wire import Frame, FrameDecoder
 
 
@@ -106,14 +107,22 @@ def wait_for(event: threading.Event, timeout_s: float, what: str, stop: StopFlag
                                    f"running on the same prefix and endpoints?")
 
 
-def guarded(role: str, body: Callable[[], None], finish: Callable[[], None]) -> int:
-    """Run a process's ``body``; ``finish`` (stats, recording) always runs afterwards.
+CLOSE_TIMEOUT_S = 5.0
 
+
+def guarded(role: str, options: SessionOptions, body: Callable[[zenoh.Session], None],
+            finish: Callable[[], None]) -> int:
+    """Open the session, run a process's ``body`` in it, then ``finish`` and close.
+
+    ``finish`` (stats, recording) runs whatever happened, and before the session is closed:
+    closing waits on Zenoh's threads, so it is given ``CLOSE_TIMEOUT_S`` in a helper thread.
     A peer that never appears is a message and exit code 3; SIGINT/SIGTERM (the StopFlag,
     or a KeyboardInterrupt raised while waiting) is a normal end; anything else propagates
     after ``finish``."""
+    session = None
     try:
-        body()
+        session = open_session(options)
+        body(session)
         return 0
     except PeerMissingError as exc:
         print(f"{role}: {exc}", flush=True)
@@ -121,4 +130,13 @@ def guarded(role: str, body: Callable[[], None], finish: Callable[[], None]) -> 
     except KeyboardInterrupt:
         return 0
     finally:
-        finish()
+        try:
+            finish()
+        finally:
+            if session is not None:
+                closer = threading.Thread(target=session.close, daemon=True)
+                closer.start()
+                closer.join(CLOSE_TIMEOUT_S)
+                if closer.is_alive():
+                    print(f"{role}: the Zenoh session did not close within "
+                          f"{CLOSE_TIMEOUT_S:g} s; exiting anyway", flush=True)

@@ -16,9 +16,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import zenoh
+
 from bridge.clock import PacingClock, prepare_loop, realtime_setup
 from bridge.runtime import NewestFrame, PeerWatch, StopFlag, guarded, wait_for
-from bridge.session import SessionOptions, open_session, realtime_publisher
+from bridge.session import SessionOptions, realtime_publisher
 from bridge.stats import MissCounter, Series, format_table, write_json
 from bridge.telemetry import Telemetry
 from bridge.wire import FLAG_SAMPLE, KIND_MEAS, Frame, FrameDecoder, Keys, encode_ctrl
@@ -105,31 +107,30 @@ class ControllerProcess:
         # mlockall first (it takes seconds), SCHED_FIFO and pinning just before the loop:
         # Zenoh's threads, started in between, keep the normal policy and every CPU
         o.warnings += realtime_setup(None, None, o.lock_memory)
-        return guarded("controller", self._session, self.finish)
+        return guarded("controller", o.session, self._session, self.finish)
 
-    def _session(self) -> None:
+    def _session(self, session: zenoh.Session) -> None:
         o = self.o
-        with open_session(o.session) as session:
-            self.ctrl_pub = realtime_publisher(session, self.keys.ctrl)
-            token = session.liveliness().declare_token(self.keys.alive("controller"))
-            measurements = NewestFrame(session, self.keys.meas, self.decoder,
-                                       keep_all=o.mode == "lockstep")
-            emulator = PeerWatch(session, self.keys.alive("emulator"))
-            print(f"controller: {o.mode}, Ts {o.ts * 1e3:g} ms, deadline "
-                  f"{o.deadline * 1e3:g} ms; waiting for measurements on {o.prefix}", flush=True)
-            wait_for(measurements.arrived, o.wait_peer_s, "measurement", self.stop)
-            self._controller_for(measurements.newest)
-            o.warnings += realtime_setup(o.priority, o.cpu, False)
-            for w in o.warnings:
-                print(f"controller: warning: {w}", flush=True)
-            prepare_loop()
-            self.started_ns = time.monotonic_ns()
-            if o.mode == "lockstep":
-                self._run_lockstep(measurements, emulator)
-            else:
-                self._run_realtime(measurements, emulator)
-            token.undeclare()
-            measurements.undeclare()
+        self.ctrl_pub = realtime_publisher(session, self.keys.ctrl)
+        token = session.liveliness().declare_token(self.keys.alive("controller"))
+        measurements = NewestFrame(session, self.keys.meas, self.decoder,
+                                   keep_all=o.mode == "lockstep")
+        emulator = PeerWatch(session, self.keys.alive("emulator"))
+        print(f"controller: {o.mode}, Ts {o.ts * 1e3:g} ms, deadline "
+              f"{o.deadline * 1e3:g} ms; waiting for measurements on {o.prefix}", flush=True)
+        wait_for(measurements.arrived, o.wait_peer_s, "measurement", self.stop)
+        self._controller_for(measurements.newest)
+        o.warnings += realtime_setup(o.priority, o.cpu, False)
+        for w in o.warnings:
+            print(f"controller: warning: {w}", flush=True)
+        prepare_loop()
+        self.started_ns = time.monotonic_ns()
+        if o.mode == "lockstep":
+            self._run_lockstep(measurements, emulator)
+        else:
+            self._run_realtime(measurements, emulator)
+        token.undeclare()
+        measurements.undeclare()
 
     def _over(self, emulator: PeerWatch, measurements: NewestFrame | None = None) -> bool:
         if self.stop.is_set() or emulator.gone.is_set():
@@ -159,7 +160,7 @@ class ControllerProcess:
         # phase: wake PHASE_S after the emulator publishes (same host: the same monotonic
         # clock), so each cycle uses a fresh measurement; the grid is ours from then on
         first = measurements.newest
-        while not (first.flags & FLAG_SAMPLE) and not self._over(emulator):
+        while not (first.flags & FLAG_SAMPLE) and not self._over(emulator, measurements):
             time.sleep(0.0005)  # phase on a sample instant of the plant
             first = measurements.newest
         now = time.monotonic_ns()
@@ -175,6 +176,7 @@ class ControllerProcess:
             frame = measurements.newest
             if frame is None or frame.seq == used_seq:
                 self.stale += 1
+                self._maybe_flush()
                 continue
             used_seq = frame.seq
             start = time.monotonic_ns()

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import zenoh
 
 from bridge.clock import PacingClock, prepare_loop, realtime_setup, yield_briefly
 from bridge.runtime import (
@@ -31,7 +32,7 @@ from bridge.runtime import (
     guarded,
     wait_for,
 )
-from bridge.session import SessionOptions, open_session, realtime_publisher
+from bridge.session import SessionOptions, realtime_publisher
 from bridge.stats import MissCounter, Series, format_table, write_json
 from bridge.telemetry import Telemetry
 from bridge.wire import (
@@ -163,37 +164,36 @@ class Emulator:
         # mlockall first (it takes seconds), SCHED_FIFO and pinning just before the loop:
         # Zenoh's threads, started in between, keep the normal policy and every CPU
         o.warnings += realtime_setup(None, None, o.lock_memory)
-        return guarded("emulator", self._session, self.finish)
+        return guarded("emulator", o.session, self._session, self.finish)
 
-    def _session(self) -> None:
+    def _session(self, session: zenoh.Session) -> None:
         o = self.o
-        with open_session(o.session) as session:
-            self.meas_pub = realtime_publisher(session, self.keys.meas)
-            self.event_pub = realtime_publisher(session, self.keys.event)
-            others = PeerWatch(session, self.keys.alive("emulator"))
-            if others.present.wait(0.3):
-                raise ValueError(f"another emulator is already running on prefix {o.prefix}")
-            token = session.liveliness().declare_token(self.keys.alive("emulator"))
-            controls = NewestFrame(session, self.keys.ctrl, self.decoder,
-                                   keep_all=o.mode == "lockstep", check=self._check_control)
-            controller = PeerWatch(session, self.keys.alive("controller"))
-            print(f"emulator: {o.scenario}, {o.mode}, dt {self.plant.dt * 1e3:g} ms, "
-                  f"{o.duration:g} s; waiting for the controller on {o.prefix}", flush=True)
-            wait_for(controller.present, o.wait_peer_s, "controller", self.stop)
-            self._warm_up()
-            o.warnings += realtime_setup(o.priority, o.cpu, False)
-            for w in o.warnings:
-                print(f"emulator: warning: {w}", flush=True)
-            prepare_loop()
-            self._event(EVENT_START)
-            self.started_ns = time.monotonic_ns()
-            if o.mode == "lockstep":
-                self._run_lockstep(controls, controller)
-            else:
-                self._run_realtime(controls)
-            self._event(EVENT_STOP)
-            token.undeclare()
-            controls.undeclare()
+        self.meas_pub = realtime_publisher(session, self.keys.meas)
+        self.event_pub = realtime_publisher(session, self.keys.event)
+        others = PeerWatch(session, self.keys.alive("emulator"))
+        if others.present.wait(0.3):
+            raise ValueError(f"another emulator is already running on prefix {o.prefix}")
+        token = session.liveliness().declare_token(self.keys.alive("emulator"))
+        controls = NewestFrame(session, self.keys.ctrl, self.decoder,
+                               keep_all=o.mode == "lockstep", check=self._check_control)
+        controller = PeerWatch(session, self.keys.alive("controller"))
+        print(f"emulator: {o.scenario}, {o.mode}, dt {self.plant.dt * 1e3:g} ms, "
+              f"{o.duration:g} s; waiting for the controller on {o.prefix}", flush=True)
+        wait_for(controller.present, o.wait_peer_s, "controller", self.stop)
+        self._warm_up()
+        o.warnings += realtime_setup(o.priority, o.cpu, False)
+        for w in o.warnings:
+            print(f"emulator: warning: {w}", flush=True)
+        prepare_loop()
+        self._event(EVENT_START)
+        self.started_ns = time.monotonic_ns()
+        if o.mode == "lockstep":
+            self._run_lockstep(controls, controller)
+        else:
+            self._run_realtime(controls)
+        self._event(EVENT_STOP)
+        token.undeclare()
+        controls.undeclare()
 
     def _output_names(self) -> list[str]:
         return ["y", "y_ref"] if self.layout == LAYOUT_SISO else ["P78 (MW)", "UPFC line P (MW)"]
