@@ -74,13 +74,11 @@ class PeerWatch:
     def __init__(self, session: zenoh.Session, key: str) -> None:
         self.present = threading.Event()
         self.gone = threading.Event()
-        self.appearances = 0
         self._subscriber = session.liveliness().declare_subscriber(key, self._on_sample,
                                                                    history=True)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         if sample.kind == zenoh.SampleKind.PUT:
-            self.appearances += 1
             self.gone.clear()
             self.present.set()
         else:

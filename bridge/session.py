@@ -75,7 +75,3 @@ def realtime_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
     """Express, real-time priority, drop under congestion: a late frame is a useless frame."""
     return session.declare_publisher(key, express=True, priority=zenoh.Priority.REAL_TIME,
                                      congestion_control=zenoh.CongestionControl.DROP)
-
-
-def loopback_endpoint(port: int) -> str:
-    return f"tcp/127.0.0.1:{port}"

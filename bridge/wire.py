@@ -42,9 +42,6 @@ LAYOUT_TWO_AREA = 2
 # event codes
 EVENT_START, EVENT_STOP, EVENT_WATCHDOG_TRIP, EVENT_WATCHDOG_CLEAR, EVENT_SCENARIO = 1, 2, 3, 4, 5
 EVENT_OVERRUN_REANCHOR = 6
-EVENT_NAMES = {EVENT_START: "start", EVENT_STOP: "stop", EVENT_WATCHDOG_TRIP: "watchdog_trip",
-               EVENT_WATCHDOG_CLEAR: "watchdog_clear", EVENT_SCENARIO: "scenario_event",
-               EVENT_OVERRUN_REANCHOR: "overrun_reanchor"}
 
 REJECT_REASONS = ("size", "magic", "version", "kind", "nonfinite", "range", "duplicate",
                   "out_of_order", "unknown_answer")

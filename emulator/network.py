@@ -13,7 +13,6 @@ from importlib import resources
 import numpy as np
 
 S_BASE_MVA = 100.0
-F_NOMINAL_HZ = 60.0
 MIDPOINT_BUS = 12
 """The centre of tie circuit 7-8b."""
 SERIES_NODE = 13

@@ -481,8 +481,3 @@ class TwoAreaPlant:
         dyn.evaluate(x, self.gpar, self.upar, self.Zc, self.rows, self.bpar, self.lpar, u, dx,
                      self._cwork.copy(), self.v_bus.copy(), np.zeros(5), np.zeros(dyn.N_ALG))
         return dx
-
-    @property
-    def state_names(self) -> list[str]:
-        names = [f"{g.name}.{s}" for g in self.network.generators for s in dyn.STATE_NAMES]
-        return names + [f"upfc.{s}" for s in dyn.UPFC_STATE_NAMES]
