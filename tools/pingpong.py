@@ -5,10 +5,12 @@ this one; both are bounded in count and time, and the child is stopped by PID.
 """
 
 import json
+import os
 import socket
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -44,14 +46,23 @@ def _summary(ns: np.ndarray) -> dict:
             "max_us": float(us.max())}
 
 
-def _rt(priority: int | None) -> None:
-    if priority is not None:
-        try:
-            import os
-
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        except OSError:
-            pass
+@contextmanager
+def _realtime(priority: int | None):
+    """SCHED_FIFO for the timed loop only. Left on, it would pass to every process this one
+    starts afterwards (with their Zenoh threads at the same priority as their paced thread:
+    measured, the loaded HIL case then hung the controller)."""
+    if priority is None:
+        yield
+        return
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError:
+        yield
+        return
+    try:
+        yield
+    finally:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
 def udp_pingpong(count: int = 5000, priority: int | None = None) -> dict:
@@ -62,13 +73,13 @@ def udp_pingpong(count: int = 5000, priority: int | None = None) -> dict:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.settimeout(5)
         payload = b"x" * 64
-        _rt(priority)
         times = np.empty(count, dtype=np.int64)
-        for k in range(count):
-            start = time.monotonic_ns()
-            sock.sendto(payload, ("127.0.0.1", port))
-            sock.recvfrom(128)
-            times[k] = time.monotonic_ns() - start
+        with _realtime(priority):
+            for k in range(count):
+                start = time.monotonic_ns()
+                sock.sendto(payload, ("127.0.0.1", port))
+                sock.recvfrom(128)
+                times[k] = time.monotonic_ns() - start
         sock.close()
         return _summary(times)
     finally:
@@ -98,13 +109,13 @@ def zenoh_pingpong(count: int = 5000, priority: int | None = None) -> dict:
                 time.sleep(0.01)
             while pong.try_recv() is not None:
                 pass
-            _rt(priority)
             times = np.empty(count, dtype=np.int64)
-            for k in range(count):
-                start = time.monotonic_ns()
-                ping.put(payload)
-                pong.recv()
-                times[k] = time.monotonic_ns() - start
+            with _realtime(priority):
+                for k in range(count):
+                    start = time.monotonic_ns()
+                    ping.put(payload)
+                    pong.recv()
+                    times[k] = time.monotonic_ns() - start
         return _summary(times)
     finally:
         echo.kill()
