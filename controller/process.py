@@ -194,9 +194,11 @@ class ControllerProcess:
     def _maybe_flush(self) -> None:
         if self.cycles % max(1, round(1.0 / self.o.ts)) == 0:  # once a second
             self.telemetry.flush()
-            write_json(self.o.out / "controller-stats.json", self.summary())
+            # counters only: percentiles of the whole run cost milliseconds, fine once at the end
+            write_json(self.o.out / "controller-stats.json", self.summary(timing=False))
 
-    def summary(self) -> dict:
+    def summary(self, timing: bool = True) -> dict:
+        """The stats file's content; ``timing=False`` (the in-run updates) skips percentiles."""
         o = self.o
         ctl = self.ctl
         return {
@@ -205,7 +207,8 @@ class ControllerProcess:
             "deadline": self.deadline.summary(),
             "timing": {"wake_jitter": self.jitter.summary(),
                        "measurement_age": self.age.summary(),
-                       "compute": self.compute.summary(), "publish": self.publish.summary()},
+                       "compute": self.compute.summary(),
+                       "publish": self.publish.summary()} if timing else {},
             "frames": {**self.decoder.counters(), "stale": self.stale},
             "controller": None if ctl is None else {
                 "layout": self.layout, "counters": ctl.counters,
@@ -216,8 +219,9 @@ class ControllerProcess:
         }
 
     def finish(self) -> None:
+        summary = self.summary()
         try:
-            write_json(self.o.out / "controller-stats.json", self.summary())
+            write_json(self.o.out / "controller-stats.json", summary)
         finally:
             self.telemetry.close()
-        print(format_table({"controller": self.summary()}), flush=True)
+        print(format_table({"controller": summary}), flush=True)

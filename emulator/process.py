@@ -332,9 +332,11 @@ class Emulator:
     def _maybe_flush(self, k: int) -> None:
         if k % max(1, round(1.0 / self.plant.dt)) == 0:  # once per plant second
             self.telemetry.flush()
-            write_json(self.o.out / "emulator-stats.json", self.summary())
+            # counters only: percentiles of the whole run cost milliseconds, fine once at the end
+            write_json(self.o.out / "emulator-stats.json", self.summary(timing=False))
 
-    def summary(self) -> dict:
+    def summary(self, timing: bool = True) -> dict:
+        """The stats file's content; ``timing=False`` (the in-run updates) skips percentiles."""
         o = self.o
         return {
             "role": "emulator", "run_id": o.run_id, "scenario": o.scenario, "mode": o.mode,
@@ -347,7 +349,7 @@ class Emulator:
             "watchdog": {"periods": o.watchdog_periods, "trips": self.watchdog_trips},
             "timing": {"wake_jitter": self.jitter.summary(), "compute": self.compute.summary(),
                        "loop_latency": self.latency.summary(),
-                       "control_age": self.control_age.summary()},
+                       "control_age": self.control_age.summary()} if timing else {},
             "frames": {**self.decoder.counters(), "stale": self.stale_periods},
             "stopped_by": self.stop.signal_name or "end",
             "realtime_warnings": o.warnings,
@@ -356,9 +358,10 @@ class Emulator:
     def finish(self) -> None:
         """Stats, trajectory and recording: always, whatever stopped the run."""
         o = self.o
+        summary = self.summary()
         try:
-            write_json(o.out / "emulator-stats.json", self.summary())
+            write_json(o.out / "emulator-stats.json", summary)
             np.save(o.out / "emulator-trajectory.npy", self.trajectory[: self.steps_done])
         finally:
             self.telemetry.close()
-        print(format_table({"emulator": self.summary()}), flush=True)
+        print(format_table({"emulator": summary}), flush=True)
