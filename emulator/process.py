@@ -223,26 +223,39 @@ class Emulator:
                                                              meas[dyn.N_ALG]))
 
     def _run_lockstep(self, controls: NewestFrame, controller: PeerWatch) -> None:
+        events_seen = 0
         for k in range(self.n_steps):
             if self.stop.is_set():
                 break
             if k % self.every == 0:
                 seq = self._publish_meas(sample=True)
-                while True:
-                    try:
-                        frame = controls.queue.get(timeout=self.o.wait_peer_s)
-                    except queue.Empty:
-                        raise PeerMissingError(
-                            f"no control answering measurement {seq} within "
-                            f"{self.o.wait_peer_s:g} s (lockstep)") from None
-                    if frame.answers == seq:
-                        break
+                frame = self._answer_of(seq, controls, controller)
                 self.plant.u = frame.u
                 self.controls_applied += 1
             self._record(k, (time.monotonic_ns() - self.started_ns) / 1e9)
+            events_seen = self._scenario_events(events_seen)
             self.plant.step()
             self.steps_done += 1
             self._maybe_flush(k)
+
+    def _answer_of(self, seq: int, controls: NewestFrame, controller: PeerWatch) -> Frame:
+        """Lockstep: block until the control answering ``seq``; the controller vanishing,
+        a stop signal or ``wait_peer_s`` of silence end the wait."""
+        waited = 0.0
+        while True:
+            try:
+                frame = controls.queue.get(timeout=0.1)
+            except queue.Empty:
+                waited += 0.1
+                if self.stop.is_set():
+                    raise KeyboardInterrupt from None
+                if controller.gone.is_set() or waited >= self.o.wait_peer_s:
+                    raise PeerMissingError(
+                        f"no control answering measurement {seq} (lockstep): the controller "
+                        f"{'vanished' if controller.gone.is_set() else 'is silent'}") from None
+                continue
+            if frame.answers == seq:
+                return frame
 
     def _run_realtime(self, controls: NewestFrame) -> None:
         clock = PacingClock(self.plant.dt)

@@ -165,3 +165,23 @@ def test_foreign_frames_are_rejected_and_counted(tmp_path):
     trajectory = np.load(tmp_path / "emulator-trajectory.npy")
     batch = simulate(builtin("I-A"), "pi+st", duration=6.0)
     np.testing.assert_array_equal(100.0 * trajectory[:, 2 + dyn.A_P78], batch.column("p78_mw"))
+
+
+@pytest.mark.slow
+def test_lockstep_emulator_notices_a_killed_controller(tmp_path):
+    port = free_port()
+    emulator_cmd, controller_cmd = child_commands("I-A", 120.0, tmp_path, "lockstep", "kill",
+                                                  port, [], [])
+    emulator = subprocess.Popen(emulator_cmd, stdout=subprocess.PIPE, text=True)
+    controller = subprocess.Popen(controller_cmd, stdout=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (tmp_path / "emulator-stats.json").exists():
+        time.sleep(0.1)
+    controller.kill()  # SIGKILL, by PID
+    controller.wait(timeout=30)
+    out, _ = emulator.communicate(timeout=60)
+    assert emulator.returncode == 3
+    assert "the controller vanished" in out or "is silent" in out
+    stats = json.loads((tmp_path / "emulator-stats.json").read_text())
+    assert 0 < stats["steps"] < 120_000
+    assert _verifies(tmp_path / "emulator.rrd")
