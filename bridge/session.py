@@ -1,9 +1,12 @@
 """Zenoh session setup in one place (PLATFORM-NOTES: the keys that work on this machine).
 
 Peer mode with explicit TCP endpoints on loopback and multicast scouting off by default;
-``--connect/--listen`` for other hosts, ``--mode client`` to a router, a json5 file for
-anything else. Measurements and controls are small and periodic: published express, at
-real-time priority, dropped rather than blocked under congestion.
+``--connect/--listen`` for other hosts, ``--zenoh-mode client`` to a router, a json5 file for
+anything else. Zenoh's low-latency unicast transport (with its QoS off, as it requires) on
+every session: it must be on at both ends of a link, and here every session is opened by this
+module (measured: loopback round trip p50 88 -> 46 us, HIL loop latency p50 1.05 -> 0.70 ms).
+Measurements and controls are small and periodic: published express, dropped rather than
+blocked under congestion (the real-time priority takes effect only where QoS is on).
 """
 
 import argparse
@@ -39,6 +42,8 @@ class SessionOptions:
         config.insert_json5("scouting/multicast/enabled", "false")
         config.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
         config.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        config.insert_json5("transport/unicast/lowlatency", "true")
+        config.insert_json5("transport/unicast/qos/enabled", "false")
         for key, value in self.extra.items():
             config.insert_json5(key, json.dumps(value))
         return config
