@@ -132,15 +132,14 @@ class ControllerProcess:
         token.undeclare()
         measurements.undeclare()
 
-    def _over(self, emulator: PeerWatch, measurements: NewestFrame | None = None) -> bool:
+    def _over(self, emulator: PeerWatch, measurements: NewestFrame) -> bool:
         if self.stop.is_set() or emulator.gone.is_set():
             return True
-        if measurements is not None:
-            silence = (time.monotonic_ns() - measurements.arrived_ns) / 1e9
-            limit = self.o.wait_peer_s if self.o.mode == "lockstep" else SILENCE_S
-            if silence > limit:
-                self.silent_stop = True
-                return True
+        silence = (time.monotonic_ns() - measurements.arrived_ns) / 1e9
+        limit = self.o.wait_peer_s if self.o.mode == "lockstep" else SILENCE_S
+        if silence > limit:
+            self.silent_stop = True
+            return True
         elapsed = (time.monotonic_ns() - self.started_ns) / 1e9
         return self.o.duration is not None and elapsed >= self.o.duration
 

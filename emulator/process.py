@@ -137,7 +137,8 @@ class Emulator:
         return None if frame.answers in self.published else "unknown_answer"
 
     def _publish_meas(self, sample: bool) -> int:
-        values = (*self.plant.controller_inputs(), *self.plant.measurement())
+        measured = self.plant.measurement()
+        values = (*self.plant.controller_inputs(measured), *measured)
         seq = self.meas_seq
         now = time.monotonic_ns()
         self.meas_pub.put(encode_meas(seq, self.plant.time, now, values, self.layout,

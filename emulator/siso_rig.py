@@ -55,6 +55,8 @@ class SisoRig:
     def measurement(self) -> np.ndarray:
         return np.array([self.plant.measurement()[0], self._ref_now()])
 
-    def controller_inputs(self) -> tuple[float, float, float]:
-        """(y, y_ref, the input applied over the last sample)."""
-        return float(self.plant.measurement()[0]), self._ref_now(), float(self.plant.u)
+    def controller_inputs(self, measured: np.ndarray | None = None) -> tuple[float, float, float]:
+        """(y, y_ref, the input applied over the last sample); ``measured`` as for the
+        two-area plant."""
+        y = (self.plant.measurement() if measured is None else measured)[0]
+        return float(y), self._ref_now(), float(self.plant.u)

@@ -469,10 +469,11 @@ class TwoAreaPlant:
         speeds = self.x[[k * dyn.N_STATES + dyn.OMEGA for k in range(len(self.gen_rows))]]
         return np.concatenate([alg, [self.x[base + dyn.U_VDC]], speeds])
 
-    def controller_inputs(self) -> tuple[float, float, float]:
+    def controller_inputs(self, measured: np.ndarray | None = None) -> tuple[float, float, float]:
         """The add-on's inputs now: (UPFC-line P deviation from P_desired (pu), its reference 0,
-        the add-on input the modulation limit let through during the last step)."""
-        p_line = self.measurement()[dyn.A_PLINE]
+        the add-on input the modulation limit let through during the last step).
+        ``measured`` is this instant's ``measurement()`` when the caller already has it."""
+        p_line = (self.measurement() if measured is None else measured)[dyn.A_PLINE]
         return float(p_line - self.upar[dyn.P_PREF]), 0.0, float(self.alg[dyn.A_U])
 
     def f(self, x: np.ndarray, u: float = 0.0) -> np.ndarray:
