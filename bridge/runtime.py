@@ -58,7 +58,10 @@ class NewestFrame:
         """Set by each frame; cleared by a waiter (``wait_until``)."""
         self.queue: queue.Queue[Frame] | None = queue.Queue() if keep_all else None
         self._check = check
-        self._subscriber = session.declare_subscriber(key, self._on_sample)
+        # on Zenoh's own receive thread (not the default extra Python thread): one thread
+        # hop less between the socket and the waiting loop
+        self._subscriber = session.declare_subscriber(
+            key, zenoh.handlers.Callback(self._on_sample, indirect=False))
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         frame = self.decoder.decode(sample.payload.to_bytes(), self._check)
@@ -73,20 +76,18 @@ class NewestFrame:
         self.arrived.set()
         self._fresh.set()
 
-    def wait_until(self, done: Callable[[Frame], bool], until_ns: int) -> bool:
-        """Block, the GIL released, until the newest frame satisfies ``done`` (True) or the
-        monotonic clock reaches ``until_ns`` (False): the waiter wakes when the frame lands,
-        instead of polling for it."""
+    def wait_until(self, done: Callable[[], bool], until_ns: int) -> bool:
+        """Block, the GIL released, until ``done()`` (a test of the newest frames) holds
+        (True) or the monotonic clock reaches ``until_ns`` (False): the waiter wakes when a
+        frame lands, instead of polling for it."""
         while True:
-            frame = self.newest
-            if frame is not None and done(frame):
+            if done():
                 return True
             remaining_ns = until_ns - time.monotonic_ns()
             if remaining_ns <= 0:
                 return False
             self._fresh.clear()
-            frame = self.newest  # landed between the check and the clear: no lost wake-up
-            if frame is not None and done(frame):
+            if done():  # landed between the check and the clear: no lost wake-up
                 return True
             self._fresh.wait(remaining_ns / 1e9)
 
@@ -158,8 +159,12 @@ class BackgroundWriter:
     the normal policy and every CPU. An OutputError of the work is raised at the next request.
     """
 
-    def __init__(self, work: Callable[[], None]) -> None:
+    def __init__(self, work: Callable[[], None], delay_s: float = 0.0) -> None:
+        """``delay_s``: start each write this long after the request (a paced loop asks right
+        after its sample instant and so keeps the write clear of the next one: measured, a
+        write at the sample instant delayed that control's delivery by 0.6-1 ms)."""
         self._work = work
+        self._delay_s = delay_s
         self._asked = threading.Event()
         self._closing = False
         self.error: OutputError | None = None
@@ -178,6 +183,8 @@ class BackgroundWriter:
             self._asked.clear()
             if self._closing:
                 return
+            if self._delay_s > 0 and self._asked.wait(self._delay_s):
+                return  # closed while waiting (close writes the final state itself)
             try:
                 self._work()
             except OutputError as exc:

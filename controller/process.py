@@ -1,13 +1,17 @@
 """The controller process: the self-tuning loop on its own clock, answering over Zenoh.
 
-Real time: wakes every Ts on an absolute grid, samples the newest measurement, runs
-``SelfTuningController.step`` (numba, GIL released) and publishes the control. Per cycle it
-records wake-up jitter, measurement age, compute and publish time, and whether the control was
-out within ``deadline`` of the wake-up deadline. A cycle without a new measurement publishes
-nothing and is counted as stale. The grid is phased once, on the first measurement taken at a
-plant's controller-sample instant (``FLAG_SAMPLE``), to wake shortly after the emulator
-publishes such a one (a free-running grid would see measurements up to one
-period old). Lockstep: answers every measurement as it arrives.
+Real time: wakes every Ts on an absolute grid, takes the period's sample measurement, runs
+``SelfTuningController.step`` (numba, GIL released) and publishes the control. The grid is
+phased on the plant's controller-sample instants (frames flagged ``FLAG_SAMPLE``): it wakes
+``SAMPLE_LEAD_S`` before the emulator publishes one and then blocks until that frame lands
+(a fixed phase after the send either woke before the frame, using one a whole period old, or
+spun through its arrival and delayed it); a frame that does not come within a share of the
+deadline is replaced by the newest one there is (counted as a late sample). An emulator that
+re-anchors after an overrun publishes its samples at another phase: the grid follows
+(``rephases``). Per cycle: wake-up jitter, measurement age, compute and publish time, and
+whether the control was out within ``deadline`` of the wake-up. A cycle without a new
+measurement publishes nothing and is counted as stale. Lockstep: answers every measurement as
+it arrives.
 The controller is configured from the measurement layout (``controller.profiles``).
 An emulator that vanishes without its stop event (a crash, a kill) is waited for up to
 ``wait_peer_s``; when one publishes again, the identifier starts over (``reset``: back to the
@@ -39,6 +43,8 @@ from bridge.wire import (
     EVENT_STOP,
     KIND_EVENT,
     KIND_MEAS,
+    LAYOUT_SISO,
+    LAYOUT_TWO_AREA,
     Frame,
     FrameDecoder,
     Keys,
@@ -47,8 +53,13 @@ from bridge.wire import (
 from controller.profiles import addon_profile
 from controller.self_tuning import STATUS_NAMES, SelfTuningController
 
-PHASE_S = 0.0003
-"""How long after a measurement's send time the controller's grid wakes up."""
+SAMPLE_LEAD_S = 0.0002
+"""How long before the emulator publishes a sample measurement the controller wakes (then
+blocks until the frame lands: it sleeps through the arrival instead of spinning into it)."""
+SAMPLE_WAIT_SHARE = 0.5
+"""The share of the deadline a cycle may wait for its sample frame (the rest computes)."""
+REPHASE_TOLERANCE_S = 0.0003
+"""A sample frame sent further than this off the grid (modulo Ts) re-phases the grid."""
 SILENCE_S = 1.0
 """In real time, no measurement for this long means the emulator is gone (a fallback to its
 liveliness token, which a loaded machine can deliver late)."""
@@ -74,6 +85,13 @@ class ControllerOptions:
     """Also stream the recording to a live Rerun viewer at this gRPC URL."""
 
 
+def warm_up_kernels() -> None:
+    """Compile or load the controller's kernels for every plant's profile (before the
+    process says it is ready)."""
+    for layout in (LAYOUT_SISO, LAYOUT_TWO_AREA):
+        SelfTuningController(**addon_profile(layout)).step(0.0)
+
+
 class ControllerProcess:
     def __init__(self, options: ControllerOptions) -> None:
         if not (options.ts > 0 and 0 < options.deadline <= options.ts):
@@ -90,6 +108,9 @@ class ControllerProcess:
         self.deadline = MissCounter()
         self.cycles = 0
         self.stale = 0
+        self.late_samples = 0
+        """Cycles whose sample frame did not come within the wait (the newest one was used)."""
+        self.rephases = 0
         self.ctrl_seq = 0
         self.ctl: SelfTuningController | None = None
         self.layout = 0
@@ -98,7 +119,7 @@ class ControllerProcess:
         """The emulator ended its run (its stop event): not a restart to wait for."""
         self.emulator_restarts = 0
         # created here, before any SCHED_FIFO or pinning: it keeps the normal policy
-        self.writer = BackgroundWriter(self._write_progress)
+        self.writer = BackgroundWriter(self._write_progress, options.ts / 2)
 
     def _controller_for(self, frame: Frame) -> SelfTuningController:
         if self.ctl is None:
@@ -110,8 +131,6 @@ class ControllerProcess:
                                  f"{profile['ts']}")
             self.ctl = SelfTuningController(**{**profile, **self.o.overrides})
             self.telemetry.label("controller/theta", self.ctl.theta_names)
-            self.ctl.step(0.0)  # load the kernel, then start clean
-            self.ctl.reset()
         return self.ctl
 
     def _answer(self, frame: Frame, wall_s: float) -> tuple[int, int]:
@@ -145,19 +164,22 @@ class ControllerProcess:
     def _session(self, session: zenoh.Session) -> None:
         o = self.o
         self.ctrl_pub = realtime_publisher(session, self.keys.ctrl, lossless=o.mode == "lockstep")
-        token = session.liveliness().declare_token(self.keys.alive("controller"))
         measurements = NewestFrame(session, self.keys.meas, self.decoder,
                                    keep_all=o.mode == "lockstep")
         emulator = PeerWatch(session, self.keys.alive("emulator"))
         events = session.declare_subscriber(self.keys.event, self._on_event)
-        print(f"controller: {o.mode}, Ts {o.ts * 1e3:g} ms, deadline "
-              f"{o.deadline * 1e3:g} ms; waiting for measurements on {o.prefix}", flush=True)
-        wait_for(measurements.arrived, o.wait_peer_s, "measurement", self.stop)
-        self._controller_for(measurements.newest)
+        warm_up_kernels()
         o.warnings += realtime_setup(o.priority, o.cpu, False)
         for w in o.warnings:
             print(f"controller: warning: {w}", flush=True)
         prepare_loop()
+        # the emulator starts on this token: ready only now (kernels loaded, real-time set,
+        # GC frozen); earlier, the first half second of measurements queued behind all that
+        token = session.liveliness().declare_token(self.keys.alive("controller"))
+        print(f"controller: {o.mode}, Ts {o.ts * 1e3:g} ms, deadline "
+              f"{o.deadline * 1e3:g} ms; waiting for measurements on {o.prefix}", flush=True)
+        wait_for(measurements.arrived, o.wait_peer_s, "measurement", self.stop)
+        self._controller_for(measurements.newest)
         self.started_ns = time.monotonic_ns()
         while True:
             if o.mode == "lockstep":
@@ -225,42 +247,73 @@ class ControllerProcess:
             self._maybe_flush()
 
     def _run_realtime(self, measurements: NewestFrame, emulator: PeerWatch) -> None:
-        clock = PacingClock(self.o.ts)
-        # phase: wake PHASE_S after the emulator publishes (same host: the same monotonic
-        # clock), so each cycle uses a fresh measurement; the grid is ours from then on
+        o = self.o
+        ts_ns = round(o.ts * 1e9)
+        lead_ns = round(SAMPLE_LEAD_S * 1e9)
+        wait_ns = round(o.deadline * SAMPLE_WAIT_SHARE * 1e9)
+        tolerance_ns = round(REPHASE_TOLERANCE_S * 1e9)
         first = measurements.newest_sample
         while first is None and not self._over(emulator, measurements):
             time.sleep(0.0005)  # phase on a sample instant of the plant
             first = measurements.newest_sample
         if first is None:
             return
-        now = time.monotonic_ns()
-        periods = max(0, (now - first.send_ns) // round(self.o.ts * 1e9) + 1)
-        clock.start(first.send_ns + round(PHASE_S * 1e9) + (periods - 1) * round(self.o.ts * 1e9))
+        # the grid: wake SAMPLE_LEAD_S before the emulator publishes a sample measurement
+        # (same host: the same monotonic clock), then wait for that very frame
+        clock = PacingClock(o.ts)
+        periods = (time.monotonic_ns() - first.send_ns) // ts_ns + 1
+        clock.start(first.send_ns - lead_ns + (periods - 1) * ts_ns)
         used_seq = -1
-        deadline_ns = self.o.deadline * 1e9
+        deadline_ns = o.deadline * 1e9
         while not self._over(emulator, measurements):
             late = clock.wait()
             woke = clock.deadline_ns()
             self.jitter.add(late / 1e3)
             self.cycles += 1
-            frame = measurements.newest
-            if frame is None or frame.seq == used_seq:
+            # this period's sample frame: sent after the middle of the previous period
+            since_ns = woke + lead_ns - ts_ns // 2
+
+            def sampled(since_ns=since_ns) -> bool:
+                frame = measurements.newest_sample
+                return frame is not None and frame.send_ns >= since_ns
+
+            if measurements.wait_until(sampled, woke + wait_ns):
+                frame = measurements.newest_sample
+            else:
+                self.late_samples += 1
+                frame = measurements.newest  # no sample in time: the newest there is
+            if frame is None or frame.seq <= used_seq:
                 self.stale += 1
-                self._maybe_flush()
-                continue
-            used_seq = frame.seq
-            start = time.monotonic_ns()
-            self.age.add((start - frame.send_ns) / 1e3)
-            computed, published = self._answer(frame, (start - self.started_ns) / 1e9)
-            self.compute.add((computed - start) / 1e3)
-            self.publish.add((published - computed) / 1e3)
-            self.deadline.add(published - woke > deadline_ns)
-            self.telemetry.add("timing/controller", frame.plant_time,
-                               (start - self.started_ns) / 1e9,
-                               (late / 1e3, (start - frame.send_ns) / 1e3,
-                                (computed - start) / 1e3))
+            else:
+                used_seq = frame.seq
+                self._cycle(frame, late, woke, deadline_ns)
+            self._follow_phase(clock, measurements.newest_sample, woke + lead_ns, ts_ns,
+                               tolerance_ns)
             self._maybe_flush()
+
+    def _cycle(self, frame: Frame, late_ns: int, woke_ns: int, deadline_ns: float) -> None:
+        start = time.monotonic_ns()
+        self.age.add((start - frame.send_ns) / 1e3)
+        computed, published = self._answer(frame, (start - self.started_ns) / 1e9)
+        self.compute.add((computed - start) / 1e3)
+        self.publish.add((published - computed) / 1e3)
+        self.deadline.add(published - woke_ns > deadline_ns)
+        self.telemetry.add("timing/controller", frame.plant_time,
+                           (start - self.started_ns) / 1e9,
+                           (late_ns / 1e3, (start - frame.send_ns) / 1e3,
+                            (computed - start) / 1e3))
+
+    def _follow_phase(self, clock: PacingClock, sample: Frame | None, expected_ns: int,
+                      ts_ns: int, tolerance_ns: int) -> None:
+        """Keep the grid on the plant's sample instants: an emulator that re-anchored after
+        an overrun (or a restarted one) publishes them at another phase of the period; the
+        grid moves later by that offset (modulo Ts), counted in ``rephases``."""
+        if sample is None:
+            return
+        offset = (sample.send_ns - expected_ns) % ts_ns
+        if tolerance_ns < offset < ts_ns - tolerance_ns:
+            clock.shift(offset)
+            self.rephases += 1
 
     def _maybe_flush(self) -> None:
         if self.cycles % max(1, round(1.0 / self.o.ts)) == 0:  # once a second
@@ -283,7 +336,9 @@ class ControllerProcess:
                        "measurement_age": self.age.summary(),
                        "compute": self.compute.summary(),
                        "publish": self.publish.summary()} if timing else {},
-            "frames": {**self.decoder.counters(), "stale": self.stale},
+            "frames": {**self.decoder.counters(), "stale": self.stale,
+                       "late_samples": self.late_samples},
+            "rephases": self.rephases,
             "emulator_restarts": self.emulator_restarts,
             "controller": None if ctl is None else {
                 "layout": self.layout, "counters": ctl.counters,

@@ -1,15 +1,15 @@
 """The emulator process: the plant paced in wall-clock time (or lockstep) behind Zenoh.
 
 Real time: the plant steps on an absolute dt grid; each step it publishes a measurement frame
-(every ``publish_every`` steps), applies the newest valid control (zero-order hold; at a
-controller sample it first waits up to ``answer_window`` for the control answering this very
-measurement), and steps. Overrun policy: a late step is counted; the loop runs the next steps
-without sleeping to catch up, as long as it is at most ``max_catchup`` steps behind; further
-behind, the grid is re-anchored to now, the steps skipped in wall time are counted, and an
-event is published
-(plant time then lags wall time by the skipped steps). Watchdog: with no valid control for
-``watchdog_periods`` controller periods (armed by the first control) the add-on input returns
-to 0 (PI alone), an event is published, and control resumes with the next valid frame.
+(every ``publish_every`` steps), applies the newest valid control (zero-order hold; a plant
+that steps at the controller's own period first waits up to ``answer_window`` for the control
+answering this very measurement), and steps. Overrun policy: a late step is counted; the loop
+runs the next steps without sleeping to catch up, as long as it is at most ``max_catchup``
+steps behind; further behind, the grid is re-anchored to now, the steps skipped in wall time
+are counted, and an event is published (plant time then lags wall time by the skipped steps).
+Watchdog: with no valid control for ``watchdog_periods`` controller periods (armed by the
+first control) the add-on input returns to 0 (PI alone), an event is published, and control
+resumes with the next valid frame.
 
 Lockstep: at every controller sample the emulator publishes the measurement and waits for the
 control that answers it; the trajectory equals the batch run's bit for bit.
@@ -142,7 +142,7 @@ class Emulator:
         self.controller_appearances = 0
         self.started_ns = 0
         # created here, before any SCHED_FIFO or pinning: it keeps the normal policy
-        self.writer = BackgroundWriter(self._write_progress)
+        self.writer = BackgroundWriter(self._write_progress, CONTROLLER_TS / 2)
         self.controls_applied = 0
         self.steps_done = 0
         self.trajectory = np.full((self.n_steps, len(self.plant.measurement()) + 2), np.nan)
@@ -326,9 +326,13 @@ class Emulator:
             sample = k % self.every == 0
             published = (self._publish_meas(sample, k) if sample or k % o.publish_every == 0
                          else -1)
+            waited_ns = 0
             if window_ns and sample:
-                controls.wait_until(lambda f, seq=published: f.answers >= seq,
+                waiting = time.monotonic_ns()
+                controls.wait_until(lambda seq=published: controls.newest is not None
+                                    and controls.newest.answers >= seq,
                                     clock.deadline_ns() + window_ns)
+                waited_ns = time.monotonic_ns() - waiting
             frame = controls.newest
             applying = time.monotonic_ns()
             if frame is not None and frame.seq != applied_seq:
@@ -364,7 +368,7 @@ class Emulator:
             self.plant.step()
             self.steps_done += 1
             done = time.monotonic_ns()
-            compute_us = (done - now - (applying - now if window_ns else 0)) / 1e3
+            compute_us = (done - now - waited_ns) / 1e3  # the step's own work
             self.compute.add(compute_us)
             if k % o.record_every == 0:
                 self.telemetry.add("timing/emulator", self.plant.time,
@@ -386,10 +390,15 @@ class Emulator:
         """How long a sample step may wait for the control that answers its measurement.
 
         A plant stepping at the controller's own period (the SISO plant) would otherwise apply
-        every control a whole sample late; a 1 ms plant waits at most 80 % of its step."""
+        every control a whole sample late. A faster plant does not wait: it applies a control
+        at the first step boundary after its arrival, a computational delay below one dt.
+        Measured at dt = 1 ms (20 s of I-A): waiting up to 0.5 ms, loop latency p50 0.50 ms
+        but p99 2.0 ms (a late answer was applied a step later after all) and the waits ran
+        sample steps past their deadline; not waiting, p50 1.06 ms, p99 1.21 ms, no overrun
+        at a sample step."""
         if self.o.answer_window is not None:
             return self.o.answer_window
-        return ANSWER_WINDOW_SISO_S if self.every == 1 else 0.8 * self.plant.dt
+        return ANSWER_WINDOW_SISO_S if self.every == 1 else 0.0
 
     def _scenario_events(self, seen: int) -> int:
         events = getattr(self.plant, "events", ())

@@ -419,7 +419,8 @@ def build_parser() -> argparse.ArgumentParser:
                           help="seed of both paths' jitter (1)")
     emulator.add_argument("--answer-window", type=float, metavar="S",
                           help="at a controller sample, wait up to this long for the answer "
-                               "before stepping (default: 5 ms for the SISO plant, 0.6 dt)")
+                               "before stepping (default: 5 ms for the SISO plant, whose step "
+                               "is the controller's period; 0 for a faster plant)")
     process_arguments(emulator)
     emulator.set_defaults(func=_cmd_emulator)
 
