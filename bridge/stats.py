@@ -20,7 +20,9 @@ class Series:
     """A bounded sample of one timing quantity in microseconds (the last ``capacity`` kept)."""
 
     def __init__(self, capacity: int) -> None:
-        self._data = np.zeros(capacity)
+        # written through now: np.zeros' pages would be faulted in one by one as a long run
+        # fills them (a soak's resident memory then grew by the series, not by a leak)
+        self._data = np.full(capacity, 0.0)
         self.count = 0
 
     def add(self, value_us: float) -> None:

@@ -15,3 +15,26 @@ def test_bench_reports_percentiles_and_speedup():
     assert plant["step"]["n"] == 20_000
     assert 0 < plant["step"]["p50_us"] <= plant["step"]["p99_us"]
     assert plant["batch_20s_pi_st_wall_s"]["median"] > 0
+
+
+def test_platform_floor_counts_every_wakeup_of_the_bare_loop():
+    from tools.bench import FLOOR_LATE_US, platform_floor
+
+    floor = platform_floor(0.5, cpu=0)
+    assert floor["wakeups"] == 500
+    assert 0 <= floor[f"late_over_{FLOOR_LATE_US:g}_us"] <= floor["wakeups"]
+    late = floor["wake_late_us"]
+    assert 0 <= late["p99_us"] <= late["p99.9_us"] <= late["max_us"]
+    assert set(floor["steal_ms"]) >= {"cpu0"}
+
+
+def test_paced_pingpong_sleeps_between_round_trips():
+    import time
+
+    from tools.pingpong import zenoh_pingpong
+
+    started = time.monotonic()
+    paced = zenoh_pingpong(count=20, interval_s=0.02)
+    assert time.monotonic() - started >= 19 * 0.02  # the pacing really waited
+    assert paced["n"] == 20 and paced["interval_s"] == 0.02
+    assert 0 < paced["p50_us"] <= paced["p99_us"] <= paced["max_us"]

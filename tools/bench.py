@@ -8,6 +8,7 @@ JIT: fresh processes against an empty and then a filled numba cache.
 """
 
 import gc
+import json
 import os
 import platform
 import subprocess
@@ -174,11 +175,62 @@ def jit_bench() -> dict:
 
 RT_PRIORITY = 80
 HIL_DEADLINE_S = 0.002
+CONTROLLER_TS = 0.02
+HIL_PINGPONG_S = 10.0
+"""How long the ping-pong paced at the controller's period runs (one round trip per Ts)."""
 _BUSY = ("import os, sys, time\n"
          "os.sched_setaffinity(0, {int(sys.argv[1])})\n"
          "end = time.monotonic() + float(sys.argv[2])\n"
          "while time.monotonic() < end:\n"
          "    pass\n")
+
+
+_FLOOR = ("import json, sys\n"
+          "import numpy as np\n"
+          "from bridge.clock import PacingClock, prepare_loop, realtime_setup\n"
+          "warnings = realtime_setup(int(sys.argv[1]), int(sys.argv[2]), False)\n"
+          "prepare_loop()\n"
+          "clock = PacingClock(float(sys.argv[3]))\n"
+          "clock.start()\n"
+          "late = np.array([clock.wait() for _ in range(int(sys.argv[4]))]) / 1e3\n"
+          "print(json.dumps({'warnings': warnings, 'late_us': late.tolist()}))\n")
+FLOOR_LATE_US = 500.0
+"""A bare loop's wake-up this late would have cost a 1 ms plant step its deadline."""
+
+
+def _steal_jiffies() -> dict[str, int]:
+    """Time the hypervisor ran something else on each virtual CPU (/proc/stat's steal)."""
+    out = {}
+    for line in Path("/proc/stat").read_text().splitlines():
+        fields = line.split()
+        if fields[0].startswith("cpu") and fields[0] != "cpu":
+            out[fields[0]] = int(fields[8])
+    return out
+
+
+def _steal_since(before: dict[str, int]) -> dict[str, float]:
+    """Steal time in ms per virtual CPU since ``before``."""
+    tick_ms = 1e3 / os.sysconf("SC_CLK_TCK")
+    return {cpu: (v - before.get(cpu, 0)) * tick_ms for cpu, v in _steal_jiffies().items()}
+
+
+def platform_floor(seconds: float, cpu: int = 0, period_s: float = 1e-3) -> dict:
+    """What this machine gives a paced loop with nothing else in it: a bare 1 ms PacingClock
+    loop (SCHED_FIFO, pinned, idle CPUs held awake) in a child process, and the hypervisor's
+    steal time meanwhile. The HIL targets cannot be better than this floor."""
+    steps = round(seconds / period_s)
+    before = _steal_jiffies()
+    done = subprocess.run([sys.executable, "-c", _FLOOR, str(RT_PRIORITY), str(cpu),
+                           str(period_s), str(steps)], capture_output=True, text=True,
+                          check=True, timeout=seconds + 120)
+    found = json.loads(done.stdout.strip().splitlines()[-1])
+    late = np.array(found["late_us"])
+    return {"cpu": cpu, "seconds": seconds, "period_s": period_s, "wakeups": int(late.size),
+            f"late_over_{FLOOR_LATE_US:g}_us": int((late > FLOOR_LATE_US).sum()),
+            "wake_late_us": {"p99_us": float(np.percentile(late, 99)),
+                             "p99.9_us": float(np.percentile(late, 99.9)),
+                             "max_us": float(late.max())},
+            "steal_ms": _steal_since(before), "realtime_warnings": found["warnings"]}
 
 
 def _hil_figures(out) -> dict:
@@ -213,9 +265,12 @@ def hil_bench(duration: float = 60.0) -> dict:
     from tools.run import run_pair
 
     rt = ["--rt-priority", str(RT_PRIORITY), "--mlock"]
+    paced = round(HIL_PINGPONG_S / CONTROLLER_TS)
     result = {"duration_s": duration, "deadline_s": HIL_DEADLINE_S,
               "udp_pingpong": udp_pingpong(priority=RT_PRIORITY),
-              "zenoh_pingpong": zenoh_pingpong(priority=RT_PRIORITY)}
+              "zenoh_pingpong": zenoh_pingpong(priority=RT_PRIORITY),
+              "zenoh_pingpong_paced": zenoh_pingpong(paced, RT_PRIORITY, CONTROLLER_TS),
+              "platform_floor": platform_floor(duration / 2)}
     with tempfile.TemporaryDirectory() as tmp:
         for case in ("idle", "loaded"):
             out = Path(tmp) / case
@@ -223,6 +278,7 @@ def hil_bench(duration: float = 60.0) -> dict:
             if case == "loaded":
                 busy = subprocess.Popen([sys.executable, "-c", _BUSY, "1",
                                          str(duration + 30)])
+            before = _steal_jiffies()
             try:
                 code = run_pair("I-A", duration, out, extra_emulator=[*rt, "--cpu", "0"],
                                 extra_controller=[*rt, "--cpu", "1", "--deadline",
@@ -231,17 +287,25 @@ def hil_bench(duration: float = 60.0) -> dict:
                 if busy is not None:
                     busy.kill()
                     busy.wait()
-            result[case] = {"exit_code": code, **_hil_figures(out)}
+            result[case] = {"exit_code": code, "steal_ms": _steal_since(before),
+                            **_hil_figures(out)}
     idle = result["idle"]
     if "error" in idle:
         result["targets"] = {"error": idle["error"]}
         return result
     zenoh_p99 = result["zenoh_pingpong"]["p99_us"]
+    paced_p99 = result["zenoh_pingpong_paced"]["p99_us"]
+    floor = result["platform_floor"]
     result["targets"] = {
         "idle_zero_overruns": idle["emulator_overruns"] == 0,
         "idle_zero_misses": idle["controller_misses"] == 0,
         "loop_latency_p99_over_zenoh_p99": idle["loop_latency_us"]["p99_us"] / zenoh_p99,
         "loop_latency_within_1_5x": idle["loop_latency_us"]["p99_us"] <= 1.5 * zenoh_p99,
+        "loop_latency_p99_over_paced_zenoh_p99": idle["loop_latency_us"]["p99_us"] / paced_p99,
+        "paced_zenoh_p99_over_zenoh_p99": paced_p99 / zenoh_p99,
+        "platform_floor_late_wakeups_per_minute":
+            floor[f"late_over_{FLOOR_LATE_US:g}_us"] * 60 / floor["seconds"],
+        "idle_overruns_per_minute": idle["emulator_overruns"] * 60 / duration,
     }
     return result
 

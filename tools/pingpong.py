@@ -1,7 +1,10 @@
 """Raw round trips on loopback, the yardsticks of the HIL loop latency: UDP and Zenoh.
 
-Each runs an echo in a child process and times ``count`` back-to-back 64-byte round trips from
-this one; both are bounded in count and time, and the child is stopped by PID.
+Each runs an echo in a child process and times ``count`` 64-byte round trips from this one,
+back to back (both ends hot) or ``interval_s`` apart (both ends asleep in between, as the HIL
+loop's are between controller samples: on this VM a thread woken after 20 ms asleep runs its
+first tens of microseconds several times slower). Both are bounded in count and time, and the
+child is stopped by PID.
 """
 
 import json
@@ -13,6 +16,8 @@ import time
 from contextlib import contextmanager
 
 import numpy as np
+
+from bridge.clock import hold_wakeup_latency
 
 _UDP_ECHO = """
 import socket, sys
@@ -50,10 +55,12 @@ def _summary(ns: np.ndarray) -> dict:
 def _realtime(priority: int | None):
     """SCHED_FIFO for the timed loop only. Left on, it would pass to every process this one
     starts afterwards (with their Zenoh threads at the same priority as their paced thread:
-    measured, the loaded HIL case then hung the controller)."""
+    measured, the loaded HIL case then hung the controller). Idle CPUs are held awake as in
+    the HIL processes (``hold_wakeup_latency``: for the rest of this process)."""
     if priority is None:
         yield
         return
+    hold_wakeup_latency()
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except OSError:
@@ -65,7 +72,8 @@ def _realtime(priority: int | None):
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
-def udp_pingpong(count: int = 5000, priority: int | None = None) -> dict:
+def udp_pingpong(count: int = 5000, priority: int | None = None,
+                 interval_s: float = 0.0) -> dict:
     echo = subprocess.Popen([sys.executable, "-c", _UDP_ECHO, str(count)],
                             stdout=subprocess.PIPE, text=True)
     try:
@@ -75,19 +83,30 @@ def udp_pingpong(count: int = 5000, priority: int | None = None) -> dict:
         payload = b"x" * 64
         times = np.empty(count, dtype=np.int64)
         with _realtime(priority):
+            begin = time.monotonic_ns()
             for k in range(count):
+                _pace(begin, k, interval_s)
                 start = time.monotonic_ns()
                 sock.sendto(payload, ("127.0.0.1", port))
                 sock.recvfrom(128)
                 times[k] = time.monotonic_ns() - start
         sock.close()
-        return _summary(times)
+        return {**_summary(times), "interval_s": interval_s}
     finally:
         echo.kill()
         echo.wait()
 
 
-def zenoh_pingpong(count: int = 5000, priority: int | None = None) -> dict:
+def _pace(start_ns: int, k: int, interval_s: float) -> None:
+    """Sleep until round trip ``k``'s start (nothing when back to back)."""
+    if interval_s > 0:
+        remaining = start_ns + round(k * interval_s * 1e9) - time.monotonic_ns()
+        if remaining > 0:
+            time.sleep(remaining / 1e9)
+
+
+def zenoh_pingpong(count: int = 5000, priority: int | None = None,
+                   interval_s: float = 0.0) -> dict:
     from bridge.session import SessionOptions, open_session, realtime_publisher
     from tools.run import free_port
 
@@ -111,12 +130,14 @@ def zenoh_pingpong(count: int = 5000, priority: int | None = None) -> dict:
                 pass
             times = np.empty(count, dtype=np.int64)
             with _realtime(priority):
+                begin = time.monotonic_ns()
                 for k in range(count):
+                    _pace(begin, k, interval_s)
                     start = time.monotonic_ns()
                     ping.put(payload)
                     pong.recv()
                     times[k] = time.monotonic_ns() - start
-        return _summary(times)
+        return {**_summary(times), "interval_s": interval_s}
     finally:
         echo.kill()
         echo.wait()
