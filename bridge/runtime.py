@@ -14,6 +14,7 @@ import zenoh
 
 from bridge.session import SessionOptions, open_session
 from bridge.stats import OutputError
+from bridge.telemetry import Telemetry
 from bridge.wire import FLAG_SAMPLE, Frame, FrameDecoder
 
 
@@ -152,50 +153,39 @@ def wait_for(event: threading.Event, timeout_s: float, what: str, stop: StopFlag
 CLOSE_TIMEOUT_S = 5.0
 
 
-class BackgroundWriter:
-    """Runs ``work`` on a helper thread when asked: a paced loop hands over its once-a-second
-    recording and stats writes instead of stalling on them (in the loop, each cost an overrun
-    and a re-anchor of 6-15 steps). Start it before SCHED_FIFO and pinning, so that it keeps
-    the normal policy and every CPU. An OutputError of the work is raised at the next request.
-    """
+class ProgressWriter:
+    """The once-a-second recording and stats writes, cut into slices that a paced loop runs
+    where it has slack: one recording entity, or the stats file, per ``write_one``.
 
-    def __init__(self, work: Callable[[], None], delay_s: float = 0.0) -> None:
-        """``delay_s``: start each write this long after the request (a paced loop asks right
-        after its sample instant and so keeps the write clear of the next one: measured, a
-        write at the sample instant delayed that control's delivery by 0.6-1 ms)."""
-        self._work = work
-        self._delay_s = delay_s
-        self._asked = threading.Event()
-        self._closing = False
-        self.error: OutputError | None = None
-        self._thread = threading.Thread(target=self._run, name="background-writer",
-                                        daemon=True)
-        self._thread.start()
+    Written at once, on the loop's thread, they cost an overrun and a re-anchor of 6-15 steps;
+    on a helper thread they held the GIL for 1-2 ms (``send_columns``), stalling the loop and
+    the Zenoh callbacks behind it. A slice is 0.2-0.5 ms. An OutputError propagates."""
+
+    def __init__(self, telemetry: Telemetry, write_stats: Callable[[], None]) -> None:
+        self._telemetry = telemetry
+        self._write_stats = write_stats
+        self._pending: list[str | None] = []
+        """Entities to send, then None: the stats file."""
 
     def request(self) -> None:
-        if self.error is not None:
-            raise self.error
-        self._asked.set()
+        """Queue a round of writes (unless one is still under way)."""
+        if not self._pending:
+            self._pending = [*self._telemetry.buffered(), None]
 
-    def _run(self) -> None:
-        while True:
-            self._asked.wait()
-            self._asked.clear()
-            if self._closing:
-                return
-            if self._delay_s > 0 and self._asked.wait(self._delay_s):
-                return  # closed while waiting (close writes the final state itself)
-            try:
-                self._work()
-            except OutputError as exc:
-                self.error = exc
-                return
+    @property
+    def pending(self) -> bool:
+        return bool(self._pending)
 
-    def close(self) -> None:
-        """Finish the write under way (bounded) and stop."""
-        self._closing = True
-        self._asked.set()
-        self._thread.join(CLOSE_TIMEOUT_S)
+    def write_one(self) -> None:
+        item = self._pending.pop(0)
+        if item is None:
+            self._write_stats()
+        else:
+            self._telemetry.flush(item)
+
+    def write_all(self) -> None:
+        while self._pending:
+            self.write_one()
 
 
 def guarded(role: str, options: SessionOptions, body: Callable[[zenoh.Session], None],

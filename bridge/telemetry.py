@@ -6,7 +6,6 @@ buffers go out as ``send_columns`` when ``flush`` is called, a few times a secon
 ``close``, which also finalises the file so that ``rerun rrd verify`` passes.
 """
 
-import threading
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -65,8 +64,6 @@ class Telemetry:
             self.stream.set_sinks(rr.FileSink(self.path), rr.GrpcSink(viewer),
                                   default_blueprint=default_blueprint())
         self._rows: dict[str, tuple[list, list, list]] = {}
-        self._rows_lock = threading.Lock()
-        """``add`` (the paced thread) and ``flush`` (maybe a helper thread) swap under it."""
         self._closed = False
         for entity, labels in (names or {}).items():
             self.label(entity, labels)
@@ -77,13 +74,12 @@ class Telemetry:
 
     def add(self, entity: str, plant_s: float, wall_s: float, values) -> None:
         """Buffer one row (a scalar or a few scalars) of ``entity``."""
-        with self._rows_lock:
-            buffer = self._rows.get(entity)
-            if buffer is None:
-                buffer = self._rows[entity] = ([], [], [])
-            buffer[0].append(plant_s)
-            buffer[1].append(wall_s)
-            buffer[2].append(values)
+        buffer = self._rows.get(entity)
+        if buffer is None:
+            buffer = self._rows[entity] = ([], [], [])
+        buffer[0].append(plant_s)
+        buffer[1].append(wall_s)
+        buffer[2].append(values)
 
     def note(self, entity: str, plant_s: float, wall_s: float, text: str) -> None:
         """Log one rare event as text at once (a watchdog trip, a peer restarting)."""
@@ -104,19 +100,25 @@ class Telemetry:
         self.stream.send_columns(entity, indexes=indexes,
                                  columns=rr.Scalars.columns(scalars=values))
 
-    def flush(self) -> None:
-        """Send what is buffered (from any thread: the buffers are swapped for empty ones
-        first); a recording that can no longer be written is an OutputError (Rerun's file
-        writer stops on a full disk)."""
-        with self._rows_lock:
-            rows, self._rows = self._rows, {}
-        try:
-            for entity, (plant_s, wall_s, values) in rows.items():
-                if plant_s:
-                    self.send(entity, np.array(plant_s), np.array(values, dtype=np.float64),
-                              np.array(wall_s))
-        except RuntimeError as exc:
-            raise OutputError(f"cannot write the recording {self.path}: {exc}") from exc
+    def buffered(self) -> list[str]:
+        """The entities with rows waiting to be sent."""
+        return [entity for entity, rows in self._rows.items() if rows[0]]
+
+    def flush(self, entity: str | None = None) -> None:
+        """Send what is buffered, of one ``entity`` or of all (a paced loop sends one entity
+        per step, in its slack: each ``send_columns`` holds the GIL for 0.2-0.4 ms); a
+        recording that can no longer be written is an OutputError (Rerun's file writer stops
+        on a full disk)."""
+        for name in [entity] if entity is not None else self.buffered():
+            rows = self._rows.pop(name, None)
+            if rows is None or not rows[0]:
+                continue
+            plant_s, wall_s, values = rows
+            try:
+                self.send(name, np.array(plant_s), np.array(values, dtype=np.float64),
+                          np.array(wall_s))
+            except RuntimeError as exc:
+                raise OutputError(f"cannot write the recording {self.path}: {exc}") from exc
 
     def close(self) -> None:
         """Send what is buffered and finalise the file (idempotent)."""

@@ -28,10 +28,10 @@ import zenoh
 
 from bridge.clock import PacingClock, prepare_loop, realtime_setup
 from bridge.runtime import (
-    BackgroundWriter,
     NewestFrame,
     PeerMissingError,
     PeerWatch,
+    ProgressWriter,
     StopFlag,
     guarded,
     wait_for,
@@ -118,8 +118,6 @@ class ControllerProcess:
         self.emulator_stopped = False
         """The emulator ended its run (its stop event): not a restart to wait for."""
         self.emulator_restarts = 0
-        # created here, before any SCHED_FIFO or pinning: it keeps the normal policy
-        self.writer = BackgroundWriter(self._write_progress, options.ts / 2)
 
     def _controller_for(self, frame: Frame) -> SelfTuningController:
         if self.ctl is None:
@@ -154,6 +152,7 @@ class ControllerProcess:
         o.out.mkdir(parents=True, exist_ok=True)
         self.telemetry = Telemetry(o.out / "controller.rrd", o.run_id, viewer=o.viewer, names={
             "timing/controller": ["wake jitter", "measurement age", "compute"]})
+        self.writer = ProgressWriter(self.telemetry, self._write_stats)
         self.decoder = FrameDecoder(KIND_MEAS)
         self.event_decoder = FrameDecoder(KIND_EVENT)
         # mlockall first (it takes seconds), SCHED_FIFO and pinning just before the loop:
@@ -316,11 +315,13 @@ class ControllerProcess:
             self.rephases += 1
 
     def _maybe_flush(self) -> None:
-        if self.cycles % max(1, round(1.0 / self.o.ts)) == 0:  # once a second
+        """Once a second, right after a cycle's control went out (the next sample is most of
+        a period away): the recording's buffers and the stats file, on this thread."""
+        if self.cycles % max(1, round(1.0 / self.o.ts)) == 0:
             self.writer.request()
+            self.writer.write_all()
 
-    def _write_progress(self) -> None:
-        self.telemetry.flush()
+    def _write_stats(self) -> None:
         # counters only: percentiles of the whole run cost milliseconds, fine once at the end
         write_json(self.o.out / "controller-stats.json", self.summary(timing=False))
 
@@ -349,7 +350,6 @@ class ControllerProcess:
         }
 
     def finish(self) -> None:
-        self.writer.close()
         summary = self.summary()
         try:
             write_json(self.o.out / "controller-stats.json", summary)

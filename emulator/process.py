@@ -26,10 +26,10 @@ import zenoh
 from bridge.clock import PacingClock, prepare_loop, realtime_setup
 from bridge.delay import DelayLine
 from bridge.runtime import (
-    BackgroundWriter,
     NewestFrame,
     PeerMissingError,
     PeerWatch,
+    ProgressWriter,
     StopFlag,
     guarded,
     wait_for,
@@ -67,6 +67,9 @@ CONTROLLER_TS = 0.02
 """The add-on's sample time: the watchdog and lockstep count in these periods."""
 _PUBLISHED_KEEP = 4096
 ANSWER_WINDOW_SISO_S = 0.005
+WRITE_SLACK_S = 0.0006
+"""A slice of the recording or stats writes (at most 0.5 ms) starts only with this much of
+the step left."""
 """Default wait for the answer, for a plant that steps at the controller's rate."""
 
 
@@ -141,8 +144,6 @@ class Emulator:
         self.watchdog_trips = 0
         self.controller_appearances = 0
         self.started_ns = 0
-        # created here, before any SCHED_FIFO or pinning: it keeps the normal policy
-        self.writer = BackgroundWriter(self._write_progress, CONTROLLER_TS / 2)
         self.controls_applied = 0
         self.steps_done = 0
         self.trajectory = np.full((self.n_steps, len(self.plant.measurement()) + 2), np.nan)
@@ -196,6 +197,7 @@ class Emulator:
             "plant/output": self._output_names(), "plant/m_se": ["m_se", "u applied"],
             "plant/voltages": ["V7", "V_dc"],
             "timing/emulator": ["wake jitter", "step compute", "loop latency"]})
+        self.writer = ProgressWriter(self.telemetry, self._write_stats)
         self.decoder = FrameDecoder(KIND_CTRL)
         # mlockall first (it takes seconds), SCHED_FIFO and pinning just before the loop:
         # Zenoh's threads, started in between, keep the normal policy and every CPU
@@ -283,7 +285,9 @@ class Emulator:
             events_seen = self._scenario_events(events_seen)
             self.plant.step()
             self.steps_done += 1
-            self._maybe_flush(k)
+            if self._each_second(k):
+                self.writer.request()
+                self.writer.write_all()
 
     def _answer_of(self, seq: int, controls: NewestFrame, controller: PeerWatch) -> Frame:
         """Lockstep: block until the control answering ``seq``; the controller vanishing,
@@ -317,6 +321,7 @@ class Emulator:
         fresh_in_period = False
         events_seen = 0
         latency_us = 0.0  # of the control applied last (the telemetry holds it between them)
+        write_slack_ns = round(WRITE_SLACK_S * 1e9)
         for k in range(self.n_steps):
             if self.stop.is_set():
                 break
@@ -384,7 +389,13 @@ class Emulator:
                     self.skipped_steps += int(behind)
                     self.reanchors += 1
                     self._event(EVENT_OVERRUN_REANCHOR, float(behind))
-            self._maybe_flush(k)
+            if self._each_second(k):
+                self.writer.request()
+            # the writes go in slices, in the second half of a controller period (clear of
+            # the sample and its answer) and only where the step leaves room for one
+            if (self.writer.pending and k % self.every >= self.every // 2
+                    and clock.deadline_ns(clock.k + 1) - time.monotonic_ns() > write_slack_ns):
+                self.writer.write_one()
 
     def _answer_window(self) -> float:
         """How long a sample step may wait for the control that answers its measurement.
@@ -407,12 +418,10 @@ class Emulator:
             seen += 1
         return seen
 
-    def _maybe_flush(self, k: int) -> None:
-        if k % max(1, round(1.0 / self.plant.dt)) == 0:  # once per plant second
-            self.writer.request()
+    def _each_second(self, k: int) -> bool:
+        return k % max(1, round(1.0 / self.plant.dt)) == 0  # once per plant second
 
-    def _write_progress(self) -> None:
-        self.telemetry.flush()
+    def _write_stats(self) -> None:
         # counters only: percentiles of the whole run cost milliseconds, fine once at the end
         write_json(self.o.out / "emulator-stats.json", self.summary(timing=False))
 
@@ -442,7 +451,6 @@ class Emulator:
     def finish(self) -> None:
         """Stats, trajectory and recording: always, whatever stopped the run."""
         o = self.o
-        self.writer.close()
         summary = self.summary()
         try:
             write_json(o.out / "emulator-stats.json", summary)
