@@ -59,6 +59,14 @@ class PacingClock:
         self.start_ns += ns
 
 
+def phase_shift_ns(send_ns: int, expected_ns: int, period_ns: int, tolerance_ns: int) -> int:
+    """How much later a grid must move so that a peer's instant ``send_ns``, expected at
+    ``expected_ns``, falls on it again (modulo the period: the grid only ever moves later);
+    0 within ``tolerance_ns`` either side."""
+    offset = (send_ns - expected_ns) % period_ns
+    return offset if tolerance_ns < offset < period_ns - tolerance_ns else 0
+
+
 def realtime_setup(priority: int | None, cpu: int | None, lock_memory: bool) -> list[str]:
     """Ask for SCHED_FIFO, CPU pinning and mlockall as requested.
 
@@ -110,12 +118,12 @@ def hold_wakeup_latency() -> list[str]:
         return []
     try:
         fd = os.open(CPU_DMA_LATENCY, os.O_WRONLY)
+        try:
+            os.write(fd, struct.pack("<i", 0))
+        except OSError:
+            os.close(fd)
+            raise
     except OSError as exc:
-        return [f"cannot hold {CPU_DMA_LATENCY} at 0 ({exc.strerror}): idle CPUs wake slowly"]
-    try:
-        os.write(fd, struct.pack("<i", 0))
-    except OSError as exc:
-        os.close(fd)
         return [f"cannot hold {CPU_DMA_LATENCY} at 0 ({exc.strerror}): idle CPUs wake slowly"]
     _wakeup_latency_request.append(fd)
     return []

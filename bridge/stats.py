@@ -110,4 +110,6 @@ def format_table(stats: dict[str, dict]) -> str:
     row("frames rejected", lambda s: s["frames"]["rejected_total"])
     row("frames lost (sequence gaps)", lambda s: s["frames"]["gaps"])
     row("stale / no fresh control periods", lambda s: s["frames"]["stale"])
+    row("late samples (newest used instead)", lambda s: s["frames"]["late_samples"])
+    row("grid re-phased on the plant", lambda s: s["rephases"])
     return "\n".join(rows)

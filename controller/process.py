@@ -26,7 +26,7 @@ from pathlib import Path
 
 import zenoh
 
-from bridge.clock import PacingClock, prepare_loop, realtime_setup
+from bridge.clock import PacingClock, phase_shift_ns, prepare_loop, realtime_setup
 from bridge.runtime import (
     NewestFrame,
     PeerMissingError,
@@ -309,9 +309,9 @@ class ControllerProcess:
         grid moves later by that offset (modulo Ts), counted in ``rephases``."""
         if sample is None:
             return
-        offset = (sample.send_ns - expected_ns) % ts_ns
-        if tolerance_ns < offset < ts_ns - tolerance_ns:
-            clock.shift(offset)
+        shift = phase_shift_ns(sample.send_ns, expected_ns, ts_ns, tolerance_ns)
+        if shift:
+            clock.shift(shift)
             self.rephases += 1
 
     def _maybe_flush(self) -> None:
