@@ -57,7 +57,8 @@ SAMPLE_LEAD_S = 0.0002
 """How long before the emulator publishes a sample measurement the controller wakes (then
 blocks until the frame lands: it sleeps through the arrival instead of spinning into it)."""
 SAMPLE_WAIT_SHARE = 0.5
-"""The share of the deadline a cycle may wait for its sample frame (the rest computes)."""
+"""The share of the deadline a cycle waits for its sample frame (the rest computes); then it
+takes the newest frame, or, when nothing newer came, waits on for the sample up to Ts/2."""
 REPHASE_TOLERANCE_S = 0.0003
 """A sample frame sent further than this off the grid (modulo Ts) re-phases the grid."""
 SILENCE_S = 1.0
@@ -281,6 +282,13 @@ class ControllerProcess:
             else:
                 self.late_samples += 1
                 frame = measurements.newest  # no sample in time: the newest there is
+                if (frame is None or frame.seq <= used_seq) and measurements.wait_until(
+                        sampled, woke + ts_ns // 2):
+                    # nothing newer (a plant that publishes only its samples): answer the
+                    # late sample late, a counted deadline miss, rather than skip it (a
+                    # skipped sample shifts the identifier's history: the SISO plant
+                    # diverged after about 30 s of host stalls that way)
+                    frame = measurements.newest_sample
             if frame is None or frame.seq <= used_seq:
                 self.stale += 1
             else:
