@@ -336,7 +336,10 @@ class Emulator:
                 waiting = time.monotonic_ns()
                 controls.wait_until(lambda seq=published: controls.newest is not None
                                     and controls.newest.answers >= seq,
-                                    clock.deadline_ns() + window_ns)
+                                    # from now when catching up after a stall: a late
+                                    # step still waits for its answer (the SISO plant
+                                    # ran away on held controls after a 20 ms host freeze)
+                                    max(clock.deadline_ns(), now) + window_ns)
                 waited_ns = time.monotonic_ns() - waiting
             frame = controls.newest
             applying = time.monotonic_ns()

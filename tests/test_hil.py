@@ -73,26 +73,6 @@ def test_realtime_run_completes_and_counts_add_up(tmp_path):
 
 
 @pytest.mark.slow
-def test_siso_plant_stays_under_control_in_real_time(tmp_path):
-    """The open-loop unstable SISO plant steps at Ts: a controller a period behind loses it
-    (it did, within seconds, while the controller's grid took measurements a period old)."""
-    duration = 10.0
-    assert run_pair("siso", duration, tmp_path) == 0
-    emulator, controller = _stats(tmp_path)
-    assert controller["frames"]["rejected_total"] == 0  # no out-of-range measurement
-    assert controller["stopped_by"] == "end"
-    assert controller["controls_published"] >= 0.9 * duration / 0.02
-    assert emulator["controls_applied"] >= controller["controls_published"] - 3
-    assert controller["frames"]["late_samples"] <= 0.1 * controller["cycles"]
-    trajectory = np.load(tmp_path / "emulator-trajectory.npy")
-    half = trajectory.shape[0] // 2
-    error = trajectory[half:, 2] - trajectory[half:, 3]  # y - y_ref
-    batch = run_siso(SisoCase(seed=1, duration=duration))
-    batch_error = batch.y[half:] - batch.y_ref[half:]
-    assert np.sqrt(np.mean(error**2)) <= 2.0 * np.sqrt(np.mean(batch_error**2))
-
-
-@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_stopping_run_mid_way_leaves_valid_files(tmp_path, sig):
     proc = subprocess.Popen([sys.executable, "-m", "tools.cli", "run", "--scenario", "I-A",

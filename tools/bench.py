@@ -22,6 +22,7 @@ import numpy as np
 from controller import SelfTuningController
 from controller.identifier import BETA_MODES, crls_update, fill_regressor
 from controller.pole_shift import TIE_BREAKS, pole_shift_control
+from controller.profiles import ADDON_TS
 from emulator.scenarios import builtin
 from tools.numpy_reference import NumpySelfTuning
 from tools.simulate import make_plant, simulate
@@ -175,7 +176,6 @@ def jit_bench() -> dict:
 
 RT_PRIORITY = 80
 HIL_DEADLINE_S = 0.002
-CONTROLLER_TS = 0.02
 HIL_PINGPONG_S = 10.0
 """How long the ping-pong paced at the controller's period runs (one round trip per Ts)."""
 _BUSY = ("import os, sys, time\n"
@@ -265,11 +265,11 @@ def hil_bench(duration: float = 60.0) -> dict:
     from tools.run import run_pair
 
     rt = ["--rt-priority", str(RT_PRIORITY), "--mlock"]
-    paced = round(HIL_PINGPONG_S / CONTROLLER_TS)
+    paced = round(HIL_PINGPONG_S / ADDON_TS)
     result = {"duration_s": duration, "deadline_s": HIL_DEADLINE_S,
               "udp_pingpong": udp_pingpong(priority=RT_PRIORITY),
               "zenoh_pingpong": zenoh_pingpong(priority=RT_PRIORITY),
-              "zenoh_pingpong_paced": zenoh_pingpong(paced, RT_PRIORITY, CONTROLLER_TS),
+              "zenoh_pingpong_paced": zenoh_pingpong(paced, RT_PRIORITY, ADDON_TS),
               "platform_floor": platform_floor(duration / 2)}
     with tempfile.TemporaryDirectory() as tmp:
         for case in ("idle", "loaded"):
