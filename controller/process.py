@@ -6,7 +6,8 @@ phased on the plant's controller-sample instants (frames flagged ``FLAG_SAMPLE``
 ``SAMPLE_LEAD_S`` before the emulator publishes one and then blocks until that frame lands
 (a fixed phase after the send either woke before the frame, using one a whole period old, or
 spun through its arrival and delayed it); a frame that does not come within a share of the
-deadline is replaced by the newest one there is (counted as a late sample). An emulator that
+deadline is replaced by the newest one there is, or, when nothing newer came, answered late
+(either counted as a late sample). An emulator that
 re-anchors after an overrun publishes its samples at another phase: the grid follows
 (``rephases``). Per cycle: wake-up jitter, measurement age, compute and publish time, and
 whether the control was out within ``deadline`` of the wake-up. A cycle without a new
@@ -110,7 +111,8 @@ class ControllerProcess:
         self.cycles = 0
         self.stale = 0
         self.late_samples = 0
-        """Cycles whose sample frame did not come within the wait (the newest one was used)."""
+        """Cycles whose sample frame did not come within the wait (the newest frame was used,
+        or the sample answered late)."""
         self.rephases = 0
         self.ctrl_seq = 0
         self.ctl: SelfTuningController | None = None

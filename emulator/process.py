@@ -67,10 +67,10 @@ CONTROLLER_TS = 0.02
 """The add-on's sample time: the watchdog and lockstep count in these periods."""
 _PUBLISHED_KEEP = 4096
 ANSWER_WINDOW_SISO_S = 0.005
+"""Default wait for the answer, for a plant that steps at the controller's rate."""
 WRITE_SLACK_S = 0.0006
 """A slice of the recording or stats writes (at most 0.5 ms) starts only with this much of
 the step left."""
-"""Default wait for the answer, for a plant that steps at the controller's rate."""
 
 
 @dataclass
@@ -337,8 +337,8 @@ class Emulator:
                 controls.wait_until(lambda seq=published: controls.newest is not None
                                     and controls.newest.answers >= seq,
                                     # from now when catching up after a stall: a late
-                                    # step still waits for its answer (the SISO plant
-                                    # ran away on held controls after a 20 ms host freeze)
+                                    # step still waits for its answer instead of running
+                                    # on the held control
                                     max(clock.deadline_ns(), now) + window_ns)
                 waited_ns = time.monotonic_ns() - waiting
             frame = controls.newest
