@@ -1,6 +1,6 @@
 """A whole run's columns as one Rerun recording (batch runs and studies)."""
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -10,8 +10,10 @@ from bridge.telemetry import Telemetry
 
 def save_columns(path: Path, recording_id: str, seconds: np.ndarray,
                  series: Mapping[str, np.ndarray],
-                 names: Mapping[str, list[str]] | None = None) -> Path:
-    """Write each series (n samples, or n x k for k scalars per entity) on plant time.
+                 names: Mapping[str, list[str]] | None = None,
+                 notes: Iterable[tuple[float, str, str]] = ()) -> Path:
+    """Write each series (n samples, or n x k for k scalars per entity) on plant time, and
+    ``notes`` (plant time, entity, text) as text log rows.
 
     ``names`` labels the k lines of an entity in the viewer's legend. The file is flushed and
     finalised before returning, so it verifies with ``rerun rrd verify``.
@@ -20,6 +22,8 @@ def save_columns(path: Path, recording_id: str, seconds: np.ndarray,
     try:
         for entity, values in series.items():
             telemetry.send(entity, seconds, values)
+        for plant_s, entity, text in notes:
+            telemetry.note(entity, plant_s, plant_s, text)
     finally:
         telemetry.close()
     return path

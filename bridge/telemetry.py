@@ -21,8 +21,9 @@ WALL_TIME = "wall_time"
 
 
 def default_blueprint() -> rrb.Blueprint:
-    """Plant output (tie-line power), the control, alpha, identified parameters, voltages,
-    timing."""
+    """Plant output (tie-line power), the control, alpha, identified parameters, the law's
+    mode and its validity, voltages, timing (the events, add-on states among them, are in the
+    viewer's log of each recording)."""
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(
@@ -33,6 +34,12 @@ def default_blueprint() -> rrb.Blueprint:
             rrb.Horizontal(
                 rrb.TimeSeriesView(origin="/controller/alpha", name="Pole-shift factor alpha"),
                 rrb.TimeSeriesView(origin="/controller/theta", name="Identified parameters"),
+            ),
+            rrb.Horizontal(
+                rrb.TimeSeriesView(origin="/controller/mode",
+                                   name="The law's mode: frequency (Hz), damping (%)"),
+                rrb.TimeSeriesView(origin="/controller/validity",
+                                   name="Model validity (prediction error / signal)"),
             ),
             rrb.Horizontal(
                 rrb.TimeSeriesView(origin="/plant/voltages", name="V7 and V_dc (pu)"),

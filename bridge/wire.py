@@ -8,7 +8,8 @@ sender's monotonic send time u64 (ns)``. Payloads:
   three values are the controller's inputs (y, y_ref, u_applied), the rest the plant's
   outputs; flag ``FLAG_SAMPLE`` marks the measurements taken at a controller sample instant;
 - control: ``answers u64 | u f64 | alpha f64 | status u32 | pad u32`` (``answers`` is the
-  sequence number of the measurement this control was computed from);
+  sequence number of the measurement this control was computed from; ``status`` a code of
+  ``CONTROL_STATUS``: the add-on's state at that sample);
 - event: ``code u32 | pad u32 | value f64``.
 
 Nothing reaches a kernel unchecked: ``FrameDecoder`` checks size, magic, version, kind,
@@ -45,6 +46,20 @@ EVENT_OVERRUN_REANCHOR = 6
 EVENT_NAMES = {EVENT_START: "start", EVENT_STOP: "stop", EVENT_WATCHDOG_TRIP: "watchdog trip",
                EVENT_WATCHDOG_CLEAR: "watchdog clear", EVENT_SCENARIO: "scenario event",
                EVENT_OVERRUN_REANCHOR: "overrun re-anchor"}
+
+ADDON_VARIANTS = ("pi+st", "pi+st-fixed", "pi+st-spec")
+"""The two-area plant's add-on settings, a name both processes know: the self-tuning add-on,
+the fixed add-on of the first round, the paper's algorithm as SPEC-ST specifies it. To the
+plant all three are pi+st (PI plus the add-on input u)."""
+
+CONTROL_STATUS = ("warmup", "active", "singular", "rejected", "waiting", "probing",
+                  "in service", "frozen", "reidentifying")
+"""The control frame's ``status`` codes (its index here). 0-3: the SISO test's and the fixed
+add-on's SelfTuningController (identifier warm-up, law designed, design singular, sample
+rejected); 4-8 and 3: the two-area self-tuning add-on's states (no model yet and no probing
+allowed, commissioning by probing, model in service, identifier held around a disturbance,
+re-identifying with the law in service). Codes 4-8 were added with the self-tuning add-on;
+the frame layout did not change."""
 
 REJECT_REASONS = ("size", "magic", "version", "kind", "nonfinite", "range", "duplicate",
                   "out_of_order", "unknown_answer")

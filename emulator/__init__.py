@@ -1,4 +1,5 @@
-"""The plants: the paper's discrete SISO test plant (and, later, the two-area UPFC system)."""
+"""The plants: the paper's discrete SISO test plant and Kundur's two-area system with the UPFC
+(``emulator.two_area``), its ambient excitation, scenarios and modal analysis."""
 
 from emulator.arma_plant import ArmaPlant
 

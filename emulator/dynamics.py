@@ -323,3 +323,20 @@ def rk4_step(x: np.ndarray, dt: float, gpar: np.ndarray, upar: np.ndarray, Zc: n
     evaluate(xs, gpar, upar, Zc, rows, bpar, lpar, u, k4, cwork, v_bus, setting, alg)
     for i in range(n):
         x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@njit(cache=True, nogil=True)
+def rk4_run(n: int, x: np.ndarray, dt: float, gpar: np.ndarray, upar: np.ndarray,
+            Zc: np.ndarray, rows: np.ndarray, bpar: np.ndarray, lpar: np.ndarray, u: float,
+            work: np.ndarray, cwork: np.ndarray, v_bus: np.ndarray, setting: np.ndarray,
+            alg: np.ndarray, alg_start: np.ndarray, out: np.ndarray, at: int,
+            angle_rows: np.ndarray) -> None:
+    """``n`` calls of ``rk4_step`` in one (a batch driver's stretch without events or ambient
+    updates), recording each step's start-of-step P78 and add-on input and the rotor angle
+    of ``angle_rows[0]`` less that of ``angle_rows[1]`` at its end into out[at + k]."""
+    for k in range(n):
+        rk4_step(x, dt, gpar, upar, Zc, rows, bpar, lpar, u, work, cwork, v_bus, setting,
+                 alg, alg_start)
+        out[at + k, 0] = alg_start[A_P78]
+        out[at + k, 1] = alg_start[A_U]
+        out[at + k, 2] = x[angle_rows[0]] - x[angle_rows[1]]

@@ -25,8 +25,10 @@ BOLTED_OHM_PU = 1e-5
 """Zf of a bolted fault (pu on 100 MVA): keeps the 3-phase shunt finite."""
 
 
-def zero_sequence_impedance(net: Network, bus: int, x_sh: float | None = None) -> complex:
-    """Z0 Thevenin impedance at ``bus`` (pu on 100 MVA)."""
+def zero_sequence_impedance(net: Network, bus: int, x_sh: float | None = None,
+                            isolated: tuple[int, ...] | list[int] = ()) -> complex:
+    """Z0 Thevenin impedance at ``bus`` (pu on 100 MVA); ``isolated`` buses (cut off by
+    branches out of service) are tied to ground so that the network stays solvable."""
     network_buses = [b for b in net.buses if b not in {g.bus for g in net.generators}]
     index = {b: i for i, b in enumerate(network_buses)}
     n = len(network_buses)
@@ -49,6 +51,9 @@ def zero_sequence_impedance(net: Network, bus: int, x_sh: float | None = None) -
         Y0[j, i] -= y
     if x_sh is not None:
         Y0[index[7], index[7]] += 1.0 / (1j * x_sh)
+    for b in isolated:
+        if b in index:
+            Y0[index[b], index[b]] += 1.0
     return complex(np.linalg.inv(Y0)[index[bus], index[bus]])
 
 

@@ -56,9 +56,9 @@ from bridge.wire import (
     encode_meas,
 )
 from emulator import dynamics as dyn
-from emulator.scenarios import load_scenario
+from emulator.scenarios import load_scenario, with_ambient
 from emulator.siso_rig import SisoRig
-from emulator.two_area import TwoAreaPlant
+from emulator.two_area import TwoAreaPlant, plant_setting
 
 STOP_REPEATS = 3
 """How many times the stop event goes out (a lost one made the controller wait for a restart:
@@ -93,6 +93,9 @@ class EmulatorOptions:
     cpu: int | None = None
     lock_memory: bool = False
     setting: str = "pi+st"
+    ambient: bool = False
+    """Switch ambient excitation on (the scenario's own settings, or the defaults)."""
+    ambient_seed: int | None = None
     answer_window: float | None = None
     warnings: list = field(default_factory=list)
     viewer: str | None = None
@@ -112,8 +115,10 @@ def build_plant(options: EmulatorOptions):
         n = round(options.duration / CONTROLLER_TS)
         return SisoRig(n, seed=options.seed), LAYOUT_SISO, n
     scenario = load_scenario(options.scenario)
-    plant = TwoAreaPlant(scenario.condition, options.setting, options.dt,
-                         events=scenario.events)
+    if options.ambient or options.ambient_seed is not None:
+        scenario = with_ambient(scenario, options.ambient_seed)
+    plant = TwoAreaPlant(scenario.condition, plant_setting(options.setting), options.dt,
+                         events=scenario.events, ambient=scenario.ambient)
     return plant, LAYOUT_TWO_AREA, round(options.duration / options.dt)
 
 

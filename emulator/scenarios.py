@@ -7,12 +7,18 @@ A scenario is JSON (a file a user writes, or a built-in name such as ``I-A``):
      "events": [{"kind": "fault", "type": "slg", "bus": 8, "start_s": 1.0, "cycles": 4},
                 {"kind": "open", "branches": ["L7_12b", "L12_8b"], "start_s": 1.0,
                  "duration_s": 0.064}],
-     "duration_s": 20}
+     "duration_s": 20,
+     "ambient": {"seed": 3, "load_std": 0.005, "tau_s": 0.5, "buses": [7, 9],
+                 "meas_noise_mw": 0.0}}
 
 Fault types: 3ph (three-phase to ground), slg, ll (phase-phase), llg (two-phase to ground);
 an optional "impedance_pu": [r, x] is the fault impedance (bolted by default). Buses: 1-11 of
 the textbook, 12 the centre of tie circuit 7-8b. ``textbook`` is the published system without
-UPFC and without events.
+UPFC and without events. Events may overlap: a line open for minutes (a ``duration_s`` past
+the run's end keeps it open for good) with a fault during it; the topology in force is what
+is open plus every fault on. ``ambient`` (optional; ``true`` for the defaults, every field
+optional) adds seeded load fluctuations and measurement noise (``emulator.ambient``); it is
+off in the built-in scenarios unless asked for (``with_ambient``).
 
 Table I realised: each of the two 7-8 circuits is half the table's "tie length" (500, 500,
 800, 600 km -> 250, 250, 400, 300 km; the text's "doubled from 250 km to 400 km" for condition
@@ -22,9 +28,10 @@ the phase-phase one). Every disturbance starts at 1.0 s.
 """
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from emulator.ambient import Ambient, AmbientError, parse_ambient
 from emulator.faults import FAULT_TYPES
 from emulator.two_area import Condition
 
@@ -74,6 +81,15 @@ class Scenario:
     condition: Condition | None
     events: tuple[Event, ...] = field(default_factory=tuple)
     duration_s: float = DEFAULT_DURATION_S
+    ambient: Ambient | None = None
+
+    def disturbance_end_s(self, run_end_s: float | None = None) -> float:
+        """When the last disturbance is over: the latest end of an event that ends within
+        the run (a fault cleared, a line reclosed), or the start of one that lasts past it
+        (a line out for good); 0 without events."""
+        end = self.duration_s if run_end_s is None else run_end_s
+        return max((e.end_s if e.end_s <= end else e.start_s for e in self.events),
+                   default=0.0)
 
 
 def _number(spec: dict, key: str, where: str, positive: bool = True) -> float:
@@ -138,7 +154,7 @@ def parse_scenario(spec: dict) -> Scenario:
     """A scenario from its JSON form, every field checked."""
     if not isinstance(spec, dict):
         raise ScenarioError("a scenario must be a JSON object")
-    unknown = set(spec) - {"name", "condition", "events", "duration_s"}
+    unknown = set(spec) - {"name", "condition", "events", "duration_s", "ambient"}
     if unknown:
         raise ScenarioError(f"unknown scenario fields: {sorted(unknown)}")
     name = str(spec.get("name", "scenario"))
@@ -148,7 +164,21 @@ def parse_scenario(spec: dict) -> Scenario:
     events = tuple(_event(e, k, duration) for k, e in enumerate(spec.get("events", [])))
     if events and condition is None:
         raise ScenarioError(f"{name}: events need an operating condition (the UPFC system)")
-    return Scenario(name, condition, events, duration)
+    try:
+        ambient = parse_ambient(spec.get("ambient"))
+    except AmbientError as exc:
+        raise ScenarioError(f"{name}: {exc}") from None
+    if ambient is not None and ambient.buses and not set(ambient.buses) <= {7, 9}:
+        raise ScenarioError(f"{name}: ambient buses must be load buses (7, 9), got "
+                            f"{list(ambient.buses)}")
+    return Scenario(name, condition, events, duration, ambient)
+
+
+def with_ambient(scenario: Scenario, seed: int | None = None) -> Scenario:
+    """``scenario`` with ambient excitation on (its own settings, or the defaults), under
+    ``seed`` when given."""
+    ambient = scenario.ambient or Ambient()
+    return replace(scenario, ambient=ambient if seed is None else replace(ambient, seed=seed))
 
 
 def builtin(name: str) -> Scenario:

@@ -6,11 +6,14 @@ initial state, and factorises the network matrix of every topology the scenario 
 ``step`` is one call of the RK4 kernel over preallocated arrays.
 """
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
 
+from bridge.wire import ADDON_VARIANTS
 from emulator import dynamics as dyn
+from emulator.ambient import Ambient, AmbientSource, perturbed_network
 from emulator.faults import fault_admittance, zero_sequence_impedance
 from emulator.network import (
     MIDPOINT_BUS,
@@ -31,7 +34,13 @@ LOAD_MODELS = ("impedance", "current-p")
 with constant-impedance Q."""
 SETTINGS = ("none", "pi", "pi+st")
 """none: series converter held at its initial injection; pi: the Fig. 2 PI controls;
-pi+st: PI plus the self-tuning add-on (composed by the driver, which feeds u)."""
+pi+st: PI plus an add-on (composed by the driver, which feeds u)."""
+
+
+def plant_setting(setting: str) -> str:
+    """The plant's own setting for a run's: every add-on variant (bridge.wire.ADDON_VARIANTS)
+    is pi+st to the plant."""
+    return "pi+st" if setting in ADDON_VARIANTS else setting
 
 
 @dataclass(frozen=True)
@@ -218,12 +227,16 @@ def load_currents(pf: PowerFlowResult, load_model: str) -> dict[int, float]:
 
 class TwoAreaPlant:
     """The two-area system at dt: the textbook (``condition=None``) or a Table I condition
-    with the UPFC under one of ``SETTINGS``; implements ``emulator.plant.Plant``."""
+    with the UPFC under one of ``SETTINGS``; implements ``emulator.plant.Plant``.
+
+    Events may overlap (a line out of service for minutes and a fault during it): the
+    topology in force is every branch open at that time plus every fault shunt on.
+    ``ambient`` adds seeded load fluctuations and measurement noise (``emulator.ambient``)."""
 
     def __init__(self, condition: Condition | None = None, setting: str = "pi",
                  dt: float = 1e-3, events: tuple = (), machine: MachineModel | None = None,
                  upfc: UpfcModel | None = None, inertia_s: dict[str, float] | None = None,
-                 load_model: str = "impedance") -> None:
+                 load_model: str = "impedance", ambient: Ambient | None = None) -> None:
         if not (dt > 0.0 and np.isfinite(dt)):
             raise ValueError(f"dt must be a positive time step, got {dt}")
         if setting not in SETTINGS:
@@ -256,13 +269,15 @@ class TwoAreaPlant:
         n_fixed = len(self.gen_rows) + 2
         self.lpar = np.array([[net.index(bus), n_fixed + k, i0]
                               for k, (bus, i0) in enumerate(currents.items())]).reshape(-1, 3)
+        self._ambient_setup(ambient, n_fixed + len(currents))
         self.gpar, x_machines = self._machines()
         self.upar, x_upfc = self._upfc(p_se)
         self.x0 = np.concatenate([x_machines, x_upfc])
         self.Zc = self.network_matrix(net)
         self._base_topology = (self.Zc, self.bpar)
+        self._topologies: dict[tuple, tuple[np.ndarray, np.ndarray]] = {(): self._base_topology}
         self.events = tuple(sorted(events, key=lambda e: e.start_s))
-        self._event_topologies = [self._topology(e) for e in self.events]
+        self._segments = self._topology_segments()
         n = self.x0.size
         self.x = self.x0.copy()
         self.time = 0.0
@@ -275,16 +290,41 @@ class TwoAreaPlant:
         self._alg = np.zeros(dyn.N_ALG)
         self.alg = np.zeros(dyn.N_ALG)
         """Algebraic outputs (dynamics.ALG_NAMES) at the start of the last step."""
+        self._zc_now = self.Zc
+        self._angle_rows = np.array([dyn.DELTA, 2 * dyn.N_STATES + dyn.DELTA])
+        """G1 and G3, one machine of each area: their angle apart tells a lost synchronism."""
         self.reset()
         self.p78_scheduled = self._p78_at_rest()
         """P78 (pu) of the operating point: the add-on regulates the tie-line flow's deviation."""
 
+    def _ambient_setup(self, ambient: Ambient | None, first_column: int) -> None:
+        """The fluctuating loads: their rows, injection columns (after every other one) and
+        G0, B0 at the power-flow voltages; nothing without ``ambient``."""
+        self.ambient = ambient
+        self._source = None if ambient is None else AmbientSource(ambient, self.dt)
+        net = self.network
+        buses = () if ambient is None else ambient.buses
+        for bus in buses:
+            if bus not in net.load_p and bus not in net.load_q:
+                raise ValueError(f"ambient bus {bus} carries no load (loads: "
+                                 f"{sorted(set(net.load_p) | set(net.load_q))})")
+        self._ambient_rows = np.array([net.index(b) for b in buses], dtype=np.int64)
+        self._ambient_cols = np.arange(first_column, first_column + len(buses), dtype=np.int64)
+        v2 = [abs(self.power_flow.bus_voltage(b)) ** 2 for b in buses]
+        self._ambient_g = np.array([net.load_p.get(b, 0.0) / v for b, v in zip(buses, v2,
+                                                                               strict=True)])
+        self._ambient_b = np.array([net.load_q.get(b, 0.0) / v for b, v in zip(buses, v2,
+                                                                               strict=True)])
+        self._ambient_work = np.zeros((len(buses), 2 * len(buses) + 1), dtype=complex)
+        self._deviation = np.zeros(2 * len(buses))
+
     def _p78_at_rest(self) -> float:
-        disturbed = self._topology_now
-        self._topology_now = self._base_topology
-        p78 = float(self.measurement()[dyn.A_P78])
-        self._topology_now = disturbed
-        return p78
+        """P78 at the initial state on the intact network without ambient deviations."""
+        alg = np.zeros(dyn.N_ALG)
+        dyn.evaluate(self.x0.copy(), self.gpar, self.upar, self.Zc, self.rows, self.bpar,
+                     self.lpar, 0.0, np.zeros_like(self.x0), self._cwork, self.v_bus.copy(),
+                     self._setting, alg)
+        return float(alg[dyn.A_P78])
 
     def _machines(self) -> tuple[np.ndarray, np.ndarray]:
         m = self.machine
@@ -355,53 +395,96 @@ class TwoAreaPlant:
         x0[[dyn.U_PM, dyn.U_QM, dyn.U_VM]] = [s_line.real, s_line.imag, abs(v7)]
         return upar, x0
 
-    def network_matrix(self, network: Network, fault_bus: int | None = None,
-                       fault_admittance: complex = 0.0,
+    def network_matrix(self, network: Network, shunts: dict[int, complex] | None = None,
                        isolated: list[int] | None = None) -> np.ndarray:
         """Z[:, injection nodes] of a topology: loads, machine and converter admittances in.
 
-        Columns: the generators, bus 7 and the series node (the UPFC's injections), then the
-        constant-current load buses.
-        A fault is a shunt admittance at ``fault_bus``.
+        Columns: the generators, bus 7 and the series node (the UPFC's injections), the
+        constant-current load buses, then the fluctuating load buses (ambient).
+        ``shunts`` are fault admittances by bus.
         """
         Y = self._augmented(network, isolated)
-        if fault_bus is not None:
-            Y[network.index(fault_bus), network.index(fault_bus)] += fault_admittance
+        for bus, y in (shunts or {}).items():
+            Y[network.index(bus), network.index(bus)] += y
         out = SERIES_NODE if self.has_upfc else 7
         columns = [*self.gen_rows, network.index(7), network.index(out),
-                   *(int(row) for row in self.lpar[:, 0])]
+                   *(int(row) for row in self.lpar[:, 0]),
+                   *(int(row) for row in self._ambient_rows)]
         return np.ascontiguousarray(np.linalg.inv(Y)[:, columns])
 
-    def _topology(self, event) -> tuple[np.ndarray, np.ndarray]:
-        """(Zc, bpar) while ``event`` is on: a fault shunt, or branches out of service."""
-        net = self.network
-        for other in self.events:
-            if other is not event and other.start_s < event.end_s and event.start_s < other.end_s:
-                raise ValueError(f"events at {event.start_s} s and {other.start_s} s overlap")
-        if event.kind == "fault":
-            if event.bus not in net.buses:
-                raise ValueError(f"fault at bus {event.bus}: no such bus in this network")
-            z2 = complex(self.full_impedance(net)[net.index(event.bus), net.index(event.bus)])
+    def _topology_segments(self) -> list[tuple[float, tuple[np.ndarray, np.ndarray]]]:
+        """(start time, topology) of every interval between event edges, in time order; a
+        topology is computed once per set of events in force (whatever their times)."""
+        edges = sorted({0.0, *(t for e in self.events for t in (e.start_s, e.end_s)
+                               if np.isfinite(t))})
+        segments = []
+        for t in edges:
+            active = [e for e in self.events if e.start_s <= t + 1e-12 < e.end_s]
+            key = tuple(sorted((e.kind, e.fault_type, e.bus, e.impedance, e.branches)
+                               for e in active))
+            if key not in self._topologies:
+                self._topologies[key] = self._topology(active)
+            segments.append((t, self._topologies[key]))
+        return segments
+
+    def schedule(self, events: tuple) -> None:
+        """Replace the scheduled events (a study branching one quiet run into several
+        disturbances); those already past at the present time are ignored."""
+        self.events = tuple(sorted(events, key=lambda e: e.start_s))
+        self._segments = self._topology_segments()
+        self._edges = [t for t, _ in self._segments[1:]]
+        self._next = sum(1 for t in self._edges if t <= self.time + 1e-12)
+        self._set_topology(self.time)
+
+    def snapshot(self) -> dict:
+        """The plant's whole dynamic state (``restore`` puts it back, here or in another
+        plant of the same condition and models)."""
+        return {"x": self.x.copy(), "time": self.time, "u": self.u, "alg": self.alg.copy(),
+                "source": copy.deepcopy(self._source), "deviation": self._deviation.copy()}
+
+    def restore(self, state: dict) -> None:
+        self.x[:] = state["x"]
+        self.time = state["time"]
+        self.u = state["u"]
+        self.alg[:] = state["alg"]
+        self._source = copy.deepcopy(state["source"])
+        self._deviation[:] = state["deviation"]
+        self._next = sum(1 for t in self._edges if t <= self.time + 1e-12)
+        self._set_topology(self.time)
+
+    def _topology(self, active: list) -> tuple[np.ndarray, np.ndarray]:
+        """(Zc, bpar) with every event in ``active`` on: branches out of service, and fault
+        shunts, each from the sequence impedances of the network then in service."""
+        if not active:
+            return self._base_topology
+        opened_names = sorted({b for e in active if e.kind == "open" for b in e.branches})
+        net = self.network.without(*opened_names) if opened_names else self.network
+        isolated = [b for b in net.buses
+                    if not any(b in (br.from_bus, br.to_bus) for br in net.branches)]
+        shunts: dict[int, complex] = {}
+        for event in (e for e in active if e.kind == "fault"):
+            if event.bus not in net.buses or event.bus in isolated:
+                raise ValueError(f"fault at bus {event.bus}: no such bus in service")
+            z2 = complex(self.full_impedance(net, isolated)[net.index(event.bus),
+                                                            net.index(event.bus)])
             z0 = zero_sequence_impedance(net, event.bus,
-                                         self.upfc.x_sh if self.has_upfc else None)
+                                         self.upfc.x_sh if self.has_upfc else None, isolated)
             zf = event.impedance if event.impedance != 0 else 1e-5
-            y_d = fault_admittance(event.fault_type, z2, z0, zf)
-            return self.network_matrix(net, event.bus, y_d), self.bpar
-        opened = net.without(*event.branches)
-        isolated = [b for b in opened.buses
-                    if not any(b in (br.from_bus, br.to_bus) for br in opened.branches)]
+            shunts[event.bus] = shunts.get(event.bus, 0.0) + fault_admittance(
+                event.fault_type, z2, z0, zf)
         bpar = self.bpar.copy()
-        if {"L7_12b"} & set(event.branches):
+        if "L7_12b" in opened_names:
             bpar[dyn.B_YB] = 0.0
             bpar[dyn.B_BB] = 0.0
-        if {"L13_8a", "L7_8a"} & set(event.branches):
+        if {"L13_8a", "L7_8a"} & set(opened_names):
             bpar[dyn.B_YA] = 0.0
             bpar[dyn.B_BA] = 0.0
-        return self.network_matrix(opened, isolated=isolated), bpar
+        return self.network_matrix(net, shunts, isolated), bpar
 
-    def full_impedance(self, network: Network) -> np.ndarray:
+    def full_impedance(self, network: Network, isolated: list[int] | None = None
+                       ) -> np.ndarray:
         """inv(Y) of the augmented positive-sequence network (also the negative sequence)."""
-        return np.linalg.inv(self._augmented(network))
+        return np.linalg.inv(self._augmented(network, isolated))
 
     def _augmented(self, network: Network, isolated: list[int] | None = None) -> np.ndarray:
         Y = admittance_matrix(network)
@@ -420,28 +503,40 @@ class TwoAreaPlant:
         self.x[:] = self.x0
         self.time = 0.0
         self.u = 0.0
-        self._edges = sorted({edge for e in self.events for edge in (e.start_s, e.end_s)})
+        self._edges = [t for t, _ in self._segments[1:]]
         self._next = 0
-        self._topology_now = self._topology_at(0.0)
-        while self._next < len(self._edges) and self._edges[self._next] <= 1e-12:
-            self._next += 1
+        if self._source is not None:
+            self._source.restart()
+            self._deviation[:] = self._source.state
+        self._set_topology(0.0)
 
-    def _topology_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        for event, topology in zip(self.events, self._event_topologies, strict=True):
-            if event.start_s <= t + 1e-12 < event.end_s:
-                return topology
-        return self._base_topology
+    def _set_topology(self, t: float) -> None:
+        """The topology in force at ``t``, with the loads' present ambient deviations."""
+        for start, topology in reversed(self._segments):
+            if start <= t + 1e-12:
+                self._topology_now = topology
+                break
+        if self._source is None:
+            self._zc_now = self._topology_now[0]
+            return
+        Zc = self._topology_now[0]
+        if self._zc_now is Zc or self._zc_now.shape != Zc.shape:
+            self._zc_now = np.empty_like(Zc)
+        perturbed_network(Zc, self._ambient_rows, self._ambient_cols, self._ambient_g,
+                          self._ambient_b, self._deviation, self._ambient_work, self._zc_now)
 
     def _advance(self, h: float) -> None:
-        Zc, bpar = self._topology_now
-        dyn.rk4_step(self.x, h, self.gpar, self.upar, Zc, self.rows, bpar, self.lpar, self.u,
-                     self._work, self._cwork, self.v_bus, self._setting, self._alg, self.alg)
+        dyn.rk4_step(self.x, h, self.gpar, self.upar, self._zc_now, self.rows,
+                     self._topology_now[1], self.lpar, self.u, self._work, self._cwork,
+                     self.v_bus, self._setting, self._alg, self.alg)
 
     def step(self) -> None:
         """Advance one dt under the held input u; ``alg`` then holds the start-of-step outputs.
 
         A topology change inside the step splits it at the event time, so events act at
-        their exact plant times whatever dt is.
+        their exact plant times whatever dt is. The ambient processes move on at its end when
+        their hold is over (``emulator.ambient.HOLD_S``): the measurement at that instant and
+        the next steps see the new deviations.
         """
         t0 = self.time
         t1 = t0 + self.dt
@@ -456,13 +551,50 @@ class TwoAreaPlant:
                 start_alg = self.alg.copy() if start_alg is None else start_alg
                 t = edge
                 self._next += 1
-                self._topology_now = self._topology_at(t)
+                self._set_topology(t)
             self._advance(t1 - t)
             self.alg[:] = start_alg
         if self._next < len(self._edges) and self._edges[self._next] <= t1 + 1e-12:
             self._next += 1
-            self._topology_now = self._topology_at(t1)
+            self._set_topology(t1)
+        if self._source is not None and self._source.advance():
+            self._deviation[:] = self._source.state
+            self._set_topology(t1)
         self.time = t1
+
+    def run(self, n: int, out: np.ndarray, at: int = 0) -> None:
+        """``n`` steps exactly as ``step`` takes them, bit for bit, recording into
+        out[at + k] the step's start-of-step P78 and add-on input (pu) and the G1 - G3 rotor
+        angle (rad) at its end. Stretches without an ambient update or an event run in one
+        kernel call: the per-step Python work of ``step`` is what a long batch study pays for
+        most (measured: as much as the RK4 step itself)."""
+        angle_rows = self._angle_rows
+        done = 0
+        while done < n:
+            chunk = n - done
+            if self._source is not None:
+                chunk = min(chunk, self._source.steps_to_update())
+            if self._next < len(self._edges):
+                # the steps that end well before the next edge (step() splits the one that
+                # holds it)
+                chunk = min(chunk, max(0, int((self._edges[self._next] - self.time)
+                                              / self.dt) - 1))
+            if chunk == 0:
+                self.step()
+                out[at + done, 0] = self.alg[dyn.A_P78]
+                out[at + done, 1] = self.alg[dyn.A_U]
+                out[at + done, 2] = self.x[angle_rows[0]] - self.x[angle_rows[1]]
+                done += 1
+                continue
+            dyn.rk4_run(chunk, self.x, self.dt, self.gpar, self.upar, self._zc_now, self.rows,
+                        self._topology_now[1], self.lpar, self.u, self._work, self._cwork,
+                        self.v_bus, self._setting, self._alg, self.alg, out, at + done,
+                        angle_rows)
+            for _ in range(chunk):
+                self.time += self.dt
+            if self._source is not None:
+                self._source.skip(chunk)
+            done += chunk
 
     @property
     def measurement_names(self) -> tuple[str, ...]:
@@ -470,9 +602,9 @@ class TwoAreaPlant:
 
     def measurement(self) -> np.ndarray:
         """The outputs at the present state and input (dynamics.ALG_NAMES, v_dc, speeds)."""
-        Zc, bpar = self._topology_now
         alg = np.zeros(dyn.N_ALG)
-        dyn.evaluate(self.x, self.gpar, self.upar, Zc, self.rows, bpar, self.lpar, self.u,
+        dyn.evaluate(self.x, self.gpar, self.upar, self._zc_now, self.rows,
+                     self._topology_now[1], self.lpar, self.u,
                      self._work[4], self._cwork, self.v_bus, self._setting, alg)
         base = self.x.size - dyn.N_UPFC
         speeds = self.x[[k * dyn.N_STATES + dyn.OMEGA for k in range(len(self.gen_rows))]]
@@ -485,7 +617,8 @@ class TwoAreaPlant:
         that at P_desired, washing the add-on's effect out of it (docs/ARCHITECTURE.md).
         ``measured`` is this instant's ``measurement()`` when the caller already has it."""
         p78 = (self.measurement() if measured is None else measured)[dyn.A_P78]
-        return float(p78 - self.p78_scheduled), 0.0, float(self.alg[dyn.A_U])
+        noise = 0.0 if self._source is None else self._source.meas_noise_pu
+        return float(p78 + noise - self.p78_scheduled), 0.0, float(self.alg[dyn.A_U])
 
     def f(self, x: np.ndarray, u: float = 0.0) -> np.ndarray:
         """The state derivative at (x, u), for linearisation and checks."""
