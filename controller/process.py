@@ -13,11 +13,15 @@ re-anchors after an overrun publishes its samples at another phase: the grid fol
 whether the control was out within ``deadline`` of the wake-up. A cycle without a new
 measurement publishes nothing and is counted as stale. Lockstep: answers every measurement as
 it arrives.
-The controller is configured from the measurement layout (``controller.profiles``).
+The controller is configured from the measurement layout and the chosen add-on variant
+(``controller.profiles.make_addon``); the self-tuning add-on may start warm from a model file
+(``model_in``) and leaves its model in service in one at the end (``model_out``). Every change
+of the add-on's state (probing, in service, frozen, re-identifying) goes out as the control
+frame's status and into the recording as an event.
 An emulator that vanishes without its stop event (a crash, a kill) is waited for up to
-``wait_peer_s``; when one publishes again, the identifier starts over (``reset``: back to the
-profile's commissioned model), the sequence check accepts the new stream from 0, and the
-grid is phased again; nothing measured before the restart is used.
+``wait_peer_s``; when one publishes again, the identifier starts over (``reset``: back to no
+model, the loaded one, or the profile's commissioned model), the sequence check accepts the
+new stream from 0, and the grid is phased again; nothing measured before the restart is used.
 """
 
 import queue
@@ -41,6 +45,7 @@ from bridge.session import SessionOptions, realtime_publisher
 from bridge.stats import MissCounter, Series, format_table, write_json
 from bridge.telemetry import Telemetry
 from bridge.wire import (
+    ADDON_VARIANTS,
     EVENT_STOP,
     KIND_EVENT,
     KIND_MEAS,
@@ -51,8 +56,8 @@ from bridge.wire import (
     Keys,
     encode_ctrl,
 )
-from controller.profiles import addon_profile
-from controller.self_tuning import STATUS_NAMES, SelfTuningController
+from controller.addon import load_model, save_model
+from controller.profiles import addon_overrides, make_addon
 
 SAMPLE_LEAD_S = 0.0002
 """How long before the emulator publishes a sample measurement the controller wakes (then
@@ -81,17 +86,24 @@ class ControllerOptions:
     priority: int | None = None
     cpu: int | None = None
     lock_memory: bool = False
-    overrides: dict = field(default_factory=dict)
+    addon: str = "pi+st"
+    """The two-area plant's add-on variant (controller.profiles.ADDON_VARIANTS)."""
+    u_limit: float | None = None
+    alpha_min: float | None = None
+    probe: bool = True
+    """The self-tuning add-on may excite the plant to identify it (``--no-probe``: False)."""
+    model_in: Path | None = None
+    model_out: Path | None = None
     warnings: list = field(default_factory=list)
     viewer: str | None = None
     """Also stream the recording to a live Rerun viewer at this gRPC URL."""
 
 
-def warm_up_kernels() -> None:
-    """Compile or load the controller's kernels for every plant's profile (before the
-    process says it is ready)."""
-    for layout in (LAYOUT_SISO, LAYOUT_TWO_AREA):
-        SelfTuningController(**addon_profile(layout)).step(0.0)
+def warm_up_kernels(addon: str) -> None:
+    """Compile or load the controller's kernels for every plant (before the process says it
+    is ready)."""
+    make_addon(LAYOUT_SISO).step(0.0)
+    make_addon(LAYOUT_TWO_AREA, addon).step(0.0)
 
 
 class ControllerProcess:
@@ -99,7 +111,14 @@ class ControllerProcess:
         if not (options.ts > 0 and 0 < options.deadline <= options.ts):
             raise ValueError(f"need ts > 0 and 0 < deadline <= ts, got ts={options.ts}, "
                              f"deadline={options.deadline}")
+        if options.addon not in ADDON_VARIANTS:
+            raise ValueError(f"add-on must be one of {ADDON_VARIANTS}, got {options.addon!r}")
         self.o = options
+        self.model = None if options.model_in is None else load_model(options.model_in)
+        # a bad model file or parameter fails here, before any session starts
+        make_addon(LAYOUT_TWO_AREA, options.addon, self._overrides(LAYOUT_TWO_AREA),
+                   self.model)
+        self.saved_model: str | None = None
         self.keys = Keys(options.prefix)
         self.stop = StopFlag()
         capacity = 1 << 20
@@ -115,22 +134,28 @@ class ControllerProcess:
         or the sample answered late)."""
         self.rephases = 0
         self.ctrl_seq = 0
-        self.ctl: SelfTuningController | None = None
+        self.ctl = None
         self.layout = 0
+        self.last_status = -1
+        self.state_changes = 0
         self.silent_stop = False
         self.emulator_stopped = False
         """The emulator ended its run (its stop event): not a restart to wait for."""
         self.emulator_restarts = 0
 
-    def _controller_for(self, frame: Frame) -> SelfTuningController:
+    def _overrides(self, layout: int) -> dict:
+        o = self.o
+        return addon_overrides(layout, o.addon, o.u_limit, o.alpha_min, o.probe)
+
+    def _controller_for(self, frame: Frame):
         if self.ctl is None:
             self.layout = frame.layout
-            profile = addon_profile(frame.layout)
-            if abs(profile.get("ts", self.o.ts) - self.o.ts) > 1e-12:
+            self.ctl = make_addon(frame.layout, self.o.addon, self._overrides(frame.layout),
+                                  self.model if frame.layout == LAYOUT_TWO_AREA else None)
+            ts = self.ctl.config.ts
+            if abs(ts - self.o.ts) > 1e-12:
                 raise ValueError(f"this plant's add-on (model, prefilter) is made for Ts = "
-                                 f"{profile['ts']} s: run the controller with --ts "
-                                 f"{profile['ts']}")
-            self.ctl = SelfTuningController(**{**profile, **self.o.overrides})
+                                 f"{ts} s: run the controller with --ts {ts}")
             self.telemetry.label("controller/theta", self.ctl.theta_names)
         return self.ctl
 
@@ -140,21 +165,32 @@ class ControllerProcess:
         y, y_ref, u_applied = frame.values[:3]
         u = ctl.step(y, y_ref, u_applied)
         computed = time.monotonic_ns()
+        status = ctl.status_code
         self.ctrl_pub.put(encode_ctrl(self.ctrl_seq, frame.plant_time, time.monotonic_ns(),
-                                      frame.seq, u, ctl.alpha,
-                                      STATUS_NAMES.index(ctl.status)))
+                                      frame.seq, u, ctl.alpha, status))
         published = time.monotonic_ns()
         self.ctrl_seq += 1
-        self.telemetry.add("controller/alpha", frame.plant_time, wall_s, ctl.alpha)
-        self.telemetry.add("controller/theta", frame.plant_time, wall_s, tuple(ctl.theta))
-        self.telemetry.add("controller/u", frame.plant_time, wall_s, u)
+        t = frame.plant_time
+        if status != self.last_status:
+            self.last_status = status
+            self.state_changes += 1
+            self.telemetry.note("events/controller", t, wall_s, f"add-on: {ctl.status}")
+        freq, damping = ctl.mode
+        self.telemetry.add("controller/alpha", t, wall_s, ctl.alpha)
+        self.telemetry.add("controller/theta", t, wall_s, tuple(ctl.theta))
+        self.telemetry.add("controller/u", t, wall_s, u)
+        self.telemetry.add("controller/mode", t, wall_s, (freq, 100.0 * damping))
+        self.telemetry.add("controller/validity", t, wall_s, ctl.validity)
+        self.telemetry.add("controller/status", t, wall_s, float(status))
         return computed, published
 
     def run(self) -> int:
         o = self.o
         o.out.mkdir(parents=True, exist_ok=True)
         self.telemetry = Telemetry(o.out / "controller.rrd", o.run_id, viewer=o.viewer, names={
-            "timing/controller": ["wake jitter", "measurement age", "compute"]})
+            "timing/controller": ["wake jitter", "measurement age", "compute"],
+            "controller/mode": ["mode frequency (Hz)", "mode damping (%)"],
+            "controller/validity": ["model in service", "identifier's estimate"]})
         self.writer = ProgressWriter(self.telemetry, self._write_stats)
         self.decoder = FrameDecoder(KIND_MEAS)
         self.event_decoder = FrameDecoder(KIND_EVENT)
@@ -170,7 +206,7 @@ class ControllerProcess:
                                    keep_all=o.mode == "lockstep")
         emulator = PeerWatch(session, self.keys.alive("emulator"))
         events = session.declare_subscriber(self.keys.event, self._on_event)
-        warm_up_kernels()
+        warm_up_kernels(o.addon)
         o.warnings += realtime_setup(o.priority, o.cpu, False)
         for w in o.warnings:
             print(f"controller: warning: {w}", flush=True)
@@ -217,6 +253,7 @@ class ControllerProcess:
         except PeerMissingError:
             return False
         self.ctl.reset()
+        self.last_status = -1
         self.silent_stop = False
         self.emulator_restarts += 1
         wall_s = (time.monotonic_ns() - self.started_ns) / 1e9
@@ -352,14 +389,34 @@ class ControllerProcess:
             "rephases": self.rephases,
             "emulator_restarts": self.emulator_restarts,
             "controller": None if ctl is None else {
-                "layout": self.layout, "counters": ctl.counters,
-                "theta": [float(v) for v in ctl.theta], "alpha": ctl.alpha},
+                "layout": self.layout, "addon": o.addon, "status": ctl.status,
+                "state_changes": self.state_changes, "counters": ctl.counters,
+                "theta": [float(v) for v in ctl.theta], "alpha": ctl.alpha,
+                "mode": dict(zip(("freq_hz", "damping_ratio"), map(float, ctl.mode),
+                                 strict=True)),
+                "validity": [float(v) for v in ctl.validity],
+                "model_in": None if o.model_in is None else str(o.model_in),
+                "model_out": self.saved_model},
             "stopped_by": self.stop.signal_name or ("emulator silent" if self.silent_stop
                                                     else "end"),
             "realtime_warnings": o.warnings,
         }
 
+    def _save_model(self) -> None:
+        """``--model-out``: the self-tuning add-on's model in service at the end, if any."""
+        o = self.o
+        if o.model_out is None or self.ctl is None or self.layout != LAYOUT_TWO_AREA:
+            return
+        if o.addon != "pi+st" or not self.ctl.in_service:
+            print(f"controller: warning: no self-tuning model in service to write to "
+                  f"{o.model_out}", flush=True)
+            return
+        save_model(self.ctl.model(), o.model_out, run_id=o.run_id,
+                   made_by="upfc-hil controller --model-out")
+        self.saved_model = str(o.model_out)
+
     def finish(self) -> None:
+        self._save_model()
         summary = self.summary()
         try:
             write_json(self.o.out / "controller-stats.json", summary)

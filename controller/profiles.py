@@ -1,15 +1,18 @@
-"""The controller's parameters per plant, keyed by the measurement layout on the wire.
+"""The controllers per plant, keyed by the measurement layout on the wire, and the add-on
+variants of the two-area plant.
 
 One table serves the batch studies and the controller process, so that a lockstep run over
-Zenoh and a batch run of the same scenario configure the same controller.
+Zenoh and a batch run of the same scenario configure the same controller (``make_addon``).
 
-The UPFC add-on departs from SPEC-ST section 9 where the two-area studies measured it had to
-(docs/ARCHITECTURE.md, "The add-on on the two-area plant"): the tie-line power is conditioned by
-a washout and a low-pass before the identifier, the model is ARX(4, 4), alpha is fixed at a
-decay shift of ADDON_DECAY_SHIFT per second, a disturbance guard holds the estimate through a
-fault, and the controller starts from the commissioned model (``tools/commission.py``) and
-adapts slowly from it. ``SPEC_ST_ADDON`` is the paper's algorithm as SPEC-ST specifies it, for
-comparison.
+The two-area plant's add-on comes in three variants (``ADDON_VARIANTS``):
+
+- ``pi+st``: the self-tuning add-on (``controller.addon``): it commissions itself online from
+  no model (or starts warm from a saved one) and keeps its model valid;
+- ``pi+st-fixed``: the add-on of the first round, a pole-shift law with alpha fixed at a decay
+  shift of ADDON_DECAY_SHIFT per second on an ARX(4, 4) model commissioned offline at
+  condition II (``tools/commission.py``) that adapts slowly from it (docs/ARCHITECTURE.md,
+  "The fixed add-on");
+- ``pi+st-spec``: the paper's algorithm exactly as SPEC-ST specifies it (``SPEC_ST_ADDON``).
 """
 
 import json
@@ -17,7 +20,9 @@ import math
 from functools import cache
 from importlib import resources
 
-from bridge.wire import LAYOUT_SISO, LAYOUT_TWO_AREA
+from bridge.wire import ADDON_VARIANTS, LAYOUT_SISO, LAYOUT_TWO_AREA
+from controller.addon import SelfTuningAddon
+from controller.self_tuning import SelfTuningController
 
 ADDON_TS = 0.02
 """The add-on's sample time (the paper's 20 ms)."""
@@ -26,6 +31,10 @@ ADDON_DECAY_SHIFT = 0.4
 ADDON_CONDITIONING = {"na": 4, "nb": 4, "washout_s": 3.0, "lowpass_hz": 1.5, "ts": ADDON_TS}
 """What the commissioned model was fitted with; the controller must condition the same way."""
 MODEL_FILE = "two_area_model.json"
+"""The fixed add-on's model (``upfc-hil study commission --fixed``)."""
+WARM_MODEL_FILE = "two_area_addon_model.json"
+"""The self-tuning add-on's own commissioning at condition II (``upfc-hil study commission``):
+what ``pi+st`` starts warm from in Table II."""
 
 SPEC_ST_ADDON = {"na": 3, "nb": 3, "u_min": -0.55, "u_max": 0.55, "alpha_min": 0.5,
                  "alpha_max": 1.0, "theta0": None, "p0": 1e6, "t_on": 8, "washout_s": 0.0,
@@ -47,6 +56,13 @@ def commissioned_model() -> dict:
     return model
 
 
+@cache
+def warm_model() -> dict:
+    """The packaged model the self-tuning add-on commissioned itself at condition II."""
+    return json.loads(resources.files("controller").joinpath("data", WARM_MODEL_FILE)
+                      .read_text())
+
+
 def _two_area_addon() -> dict:
     alpha = math.exp(-ADDON_DECAY_SHIFT * ADDON_TS)
     return {**ADDON_CONDITIONING, "u_min": -0.55, "u_max": 0.55,
@@ -56,10 +72,48 @@ def _two_area_addon() -> dict:
 
 
 def addon_profile(layout: int) -> dict:
-    """SelfTuningController keyword arguments for a plant's measurement layout."""
+    """SelfTuningController keyword arguments for a plant's measurement layout (the two-area
+    plant's: the fixed add-on's)."""
     if layout == LAYOUT_SISO:
         # the paper's SISO test: limits +-1 and the full alpha interval (SPEC-ST 6, 7.4a)
         return {"u_min": -1.0, "u_max": 1.0, "alpha_min": -1.0}
     if layout == LAYOUT_TWO_AREA:
         return _two_area_addon()
     raise ValueError(f"no controller profile for measurement layout {layout}")
+
+
+def addon_overrides(layout: int, variant: str = "pi+st", u_limit: float | None = None,
+                    alpha_min: float | None = None, probe: bool = True) -> dict:
+    """The command line's controller settings as ``make_addon`` overrides: a symmetric |u|
+    limit, alpha's lower bound (the self-tuning add-on's one-step rule), probing allowed."""
+    overrides: dict = {} if alpha_min is None else {"alpha_min": alpha_min}
+    self_tuning = layout == LAYOUT_TWO_AREA and variant == "pi+st"
+    if u_limit is not None:
+        overrides.update({"u_max": u_limit} if self_tuning
+                         else {"u_min": -u_limit, "u_max": u_limit})
+    if not probe:
+        if not self_tuning:
+            raise ValueError(f"--no-probe is the self-tuning add-on's (pi+st), not {variant}'s")
+        overrides["probe"] = False
+    return overrides
+
+
+def make_addon(layout: int, variant: str = "pi+st", overrides: dict | None = None,
+               model: dict | None = None) -> SelfTuningAddon | SelfTuningController:
+    """The controller a plant's measurements are answered by: the SISO test's, or one of the
+    two-area add-on ``variant``s. ``overrides`` are the controller's keyword parameters;
+    ``model`` starts the self-tuning add-on warm (``controller.addon.load_model``)."""
+    overrides = dict(overrides or {})
+    if layout == LAYOUT_SISO:
+        return SelfTuningController(**{**addon_profile(LAYOUT_SISO), **overrides})
+    if layout != LAYOUT_TWO_AREA:
+        raise ValueError(f"no controller for measurement layout {layout}")
+    if variant not in ADDON_VARIANTS:
+        raise ValueError(f"add-on must be one of {ADDON_VARIANTS}, got {variant!r}")
+    if variant == "pi+st":
+        return SelfTuningAddon(model=model, **overrides)
+    if model is not None:
+        raise ValueError(f"{variant} starts from its packaged model; --model-in is for pi+st")
+    base = _two_area_addon() if variant == "pi+st-fixed" else {**_two_area_addon(),
+                                                               **SPEC_ST_ADDON}
+    return SelfTuningController(**{**base, **overrides})

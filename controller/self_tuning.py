@@ -21,7 +21,11 @@ from controller.identifier import (
     next_forgetting_factor,
     push_history,
 )
+from controller.mode_model import dominant_mode
 from controller.pole_shift import TIE_BREAKS, pole_shift_control
+
+MODE_BAND_HZ = (0.2, 1.0)
+"""Where ``mode`` looks for the identified model's oscillatory pole pair."""
 
 ORDER_MAX = 10
 """Largest na and nb accepted: beyond it M (na + nb - 1 square) gets badly conditioned."""
@@ -440,6 +444,30 @@ class SelfTuningController:
     def status(self) -> str:
         """What the last step did: warmup, active, singular or rejected."""
         return STATUS_NAMES[int(self._cnt[C_STATUS])]
+
+    @property
+    def status_code(self) -> int:
+        """The control frame's status code (``bridge.wire.CONTROL_STATUS``, 0-3)."""
+        return int(self._cnt[C_STATUS])
+
+    @property
+    def mode(self) -> tuple[float, float]:
+        """(frequency Hz, damping ratio) of the identified model's dominant oscillatory pole
+        pair in 0.2-1.0 Hz, for the recordings; NaN when it has none."""
+        na = self.config.na
+        found, p, _ = dominant_mode(self._theta[:na], self._theta[na:], self.config.ts,
+                                    MODE_BAND_HZ[0], MODE_BAND_HZ[1],
+                                    np.zeros(na, dtype=np.complex128))
+        if not found:
+            return math.nan, math.nan
+        s = np.log(p) / self.config.ts
+        return abs(s.imag) / (2.0 * math.pi), -s.real / abs(s)
+
+    @property
+    def validity(self) -> tuple[float, float]:
+        """This controller scores no model: (NaN, NaN), for recordings shared with
+        ``controller.addon.SelfTuningAddon``."""
+        return math.nan, math.nan
 
     @property
     def counters(self) -> dict[str, int]:
