@@ -34,8 +34,10 @@ system-deps:
 test: lint system-deps
 	$(BIN)/python -m pytest
 
+# the self-tuning add-on commissions itself from no model (40 s of probing), then damps a
+# three-phase fault at 45 s; ambient load fluctuations on
 demo: $(STAMP)
-	$(BIN)/upfc-hil run --scenario I-A --duration 20 --out runs/demo
+	$(BIN)/upfc-hil run --scenario scenarios/demo-commissioning.json --duration 60 --out runs/demo
 
 bench: $(STAMP)
 	$(BIN)/upfc-hil bench --study --hil 60 --out runs/bench/bench.json

@@ -124,9 +124,11 @@ def run_in_namespaces(out: Path, transport: str, duration: float, loss: float = 
     started = time.monotonic()
     with netns.veth_pair("upfc") as (ns_a, ns_b, addr_a, _addr_b):
         endpoint = f"{transport}/{addr_a}:{PORT}"
+        # the fixed add-on: a new control value every period, which the accounting below
+        # reads (the self-tuning one holds its probe 100 ms while it commissions itself)
         emulator_cmd, controller_cmd = child_commands(
             scenario, duration, out, "realtime", run_id, PORT,
-            ["--listen", f"tcp/127.0.0.1:{LOGGER_PORT}"], [])
+            ["--listen", f"tcp/127.0.0.1:{LOGGER_PORT}"], ["--addon", "pi+st-fixed"])
         emulator_cmd[emulator_cmd.index("--listen") + 1] = endpoint
         controller_cmd[controller_cmd.index("--connect") + 1] = endpoint
         logger_cmd = [sys.executable, "-c", _LOGGER, prefix, f"tcp/127.0.0.1:{LOGGER_PORT}",

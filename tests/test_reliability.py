@@ -47,8 +47,10 @@ def test_a_killed_controller_is_replaced_without_restarting_the_emulator(tmp_pat
     """SIGKILL the controller mid-run: the emulator keeps its pace, the add-on input is 0 within
     3 controller periods of the last control, and a new controller process takes over."""
     port = free_port()
+    # the fixed add-on changes u every period, so the held control is the last one applied
+    # (the self-tuning one holds its probe 100 ms while it commissions itself)
     emulator_cmd, controller_cmd = child_commands("I-A", 12.0, tmp_path, "realtime", "kill",
-                                                  port, [], [])
+                                                  port, [], ["--addon", "pi+st-fixed"])
     emulator = subprocess.Popen(emulator_cmd, stdout=subprocess.DEVNULL)
     first = subprocess.Popen(controller_cmd, stdout=subprocess.DEVNULL)
     second = None

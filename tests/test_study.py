@@ -58,7 +58,8 @@ def test_ringdown_of_a_small_disturbance_agrees_with_the_linearised_modes(condit
 def test_table2_smoke_writes_every_output(tmp_path):
     result = table2(tmp_path, scenarios=["I-A"], duration_s=10.0, workers=2, progress=False)
     rows = json.loads((tmp_path / "table2.json").read_text())
-    assert [r["setting"] for r in rows] == ["none", "pi", "pi+st", "pi+st-spec"]
+    assert [r["setting"] for r in rows] == ["none", "pi", "pi+st", "pi+st-fixed",
+                                            "pi+st-spec"]
     for row in rows:
         assert {"condition", "disturbance", "setting", "freq_hz", "damping_ratio"} <= set(row)
         assert row["condition"] == "I" and row["disturbance"] == "A"
@@ -66,13 +67,16 @@ def test_table2_smoke_writes_every_output(tmp_path):
         assert (tmp_path / "runs" / "I-A" / row["setting"] / "run.rrd").exists()
     by = {r["setting"]: r["damping_ratio"] for r in rows}
     assert by["pi"] > by["none"] + 0.03  # the PI controls damp (measured: +5.7 pp)
-    assert by["pi+st"] > by["pi"] + 0.03  # and the add-on more (measured: +7 pp at 10 s)
+    # and the self-tuning add-on in service (warm) more, as the fixed one does
+    assert by["pi+st"] > by["pi"] + 0.03
+    assert by["pi+st-fixed"] > by["pi"] + 0.03
     csv_lines = (tmp_path / "table2.csv").read_text().splitlines()
-    assert len(csv_lines) == 5 and csv_lines[0].startswith("condition,disturbance,setting")
+    assert len(csv_lines) == 6 and csv_lines[0].startswith("condition,disturbance,setting")
     text = (tmp_path / "table2.md").read_text()
     assert "| I | I-A |" in text and "0.46 / 2.4" in text and "## Targets" in text
     names = sorted(p.name for p in result["figures"])
-    assert names == ["fig10-I-A.png", "fig11-I-A.png", "fig12-I-A.png", "fig14-I-A.png"]
+    assert names == ["fig10-I-A.png", "fig11-I-A.png", "fig12-I-A.png", "fig14-I-A.png",
+                     "fig15-I-A.png"]
     assert all(p.stat().st_size > 10_000 for p in result["figures"])
 
 

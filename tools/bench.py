@@ -2,9 +2,13 @@
 
 Controller: the paper's SISO test (60 s, seed 1) recorded once in closed loop; every timed
 variant replays it, so all see the same data, and the plain-numpy version of the same step is
-timed in the same run. Plant: the two-area system with the UPFC at dt = 1 ms. Timing is wall
-clock per call (``perf_counter_ns``) after warm-up, with the garbage collector frozen and off.
-JIT: fresh processes against an empty and then a filled numba cache.
+timed in the same run. The self-tuning add-on: a two-area trace recorded once in closed loop
+(ambient on, its commissioning, a fault, the line 7-8b out and a re-identification) and
+replayed into a fresh add-on, which then goes through the very same states; its cost per
+state, against the 2 ms deadline, beside the SISO step in the same run. Plant: the two-area
+system with the UPFC at dt = 1 ms. Timing is wall clock per call (``perf_counter_ns``) after
+warm-up, with the garbage collector frozen and off. JIT: fresh processes against an empty and
+then a filled numba cache.
 """
 
 import gc
@@ -367,15 +371,17 @@ def soak_bench(seconds: float, scenario: str) -> dict:
 def run_bench(repeats: int = 5, jit: bool = True, hil_s: float = 0.0,
               study: bool = False, soak_s: float = 0.0) -> dict:
     """Controller and plant; JIT start-up unless ``jit`` is False; real-time HIL runs of
-    ``hil_s`` seconds when positive; the whole Table II study when ``study``; a soak of
-    ``soak_s`` seconds of each plant in real time when positive."""
+    ``hil_s`` seconds when positive; the whole Table II study and the reduced adaptive study
+    when ``study``; a soak of ``soak_s`` seconds of each plant in real time when positive."""
     result = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                           "processor": platform.machine()},
-              "controller": controller_bench(repeats), "plant": plant_bench(repeats)}
+              "controller": controller_bench(repeats), "addon": addon_bench(repeats),
+              "plant": plant_bench(repeats)}
     if jit:
         result["jit"] = jit_bench()
     if study:
         result["table2"] = study_bench()
+        result["adaptive"] = adaptive_bench()
     if hil_s > 0:
         result["hil"] = hil_bench(hil_s)
     if soak_s > 0:
@@ -398,6 +404,102 @@ def study_bench() -> dict:
     return {"runs": len(result["rows"]), "wall_s": wall, "target_s": TABLE2_TARGET_S,
             "meets_target": wall <= TABLE2_TARGET_S,
             "target_met_by_the_damping": result["verdict"]["target_met"]}
+
+
+ADDON_TRACE = {"name": "bench-addon", "condition": {"p78_mw": 210, "tie_km": 400},
+               "ambient": {"seed": 1}, "duration_s": 200.0,
+               "events": [{"kind": "fault", "type": "3ph", "bus": 8, "start_s": 50.0,
+                           "cycles": 4},
+                          {"kind": "open", "branches": ["L7_12b", "L12_8b"], "start_s": 80.0,
+                           "duration_s": 1000.0}]}
+"""The add-on's benchmark trace: commissioning (40 s), a fault, then the line 7-8b out."""
+
+
+def addon_trace() -> dict:
+    """Record the self-tuning add-on's inputs in closed loop on ADDON_TRACE (batch), with the
+    state it was in at each sample."""
+    from bridge.wire import LAYOUT_TWO_AREA
+    from controller.profiles import make_addon
+    from emulator.scenarios import parse_scenario
+
+    scenario = parse_scenario(ADDON_TRACE)
+    plant = make_plant(scenario, "pi+st")
+    plant.reset()
+    addon = make_addon(LAYOUT_TWO_AREA, "pi+st")
+    n = round(scenario.duration_s / ADDON_TS)
+    every = round(ADDON_TS / plant.dt)
+    inputs = np.empty((n, 3))
+    states = []
+    for k in range(n):
+        inputs[k] = plant.controller_inputs()
+        plant.u = addon.step(*inputs[k])
+        states.append(addon.status)
+        for _ in range(every):
+            plant.step()
+    return {"inputs": inputs, "states": states, "counters": addon.counters}
+
+
+def addon_bench(repeats: int = 5) -> dict:
+    """The self-tuning add-on's step on the recorded two-area trace, per state, against the
+    2 ms deadline; a fresh add-on per repeat, which goes through the recorded states."""
+    from bridge.wire import LAYOUT_TWO_AREA
+    from controller.profiles import make_addon
+
+    trace = addon_trace()
+    inputs = trace["inputs"]
+    make_addon(LAYOUT_TWO_AREA, "pi+st").step(0.0)  # warm-up
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        parts, replayed = [], None
+        for _ in range(repeats):
+            addon = make_addon(LAYOUT_TWO_AREA, "pi+st")
+            states = []
+
+            def call(k, addon=addon, states=states):
+                addon.step(inputs[k, 0], inputs[k, 1], inputs[k, 2])
+                states.append(addon.status)
+
+            parts.append(_time_calls(call, len(inputs)))
+            replayed = states
+    finally:
+        gc.enable()
+        gc.unfreeze()
+    ns = np.concatenate(parts)
+    per_state = np.array(replayed * repeats)
+    result = {"trace": "210 MW / 400 km, ambient seed 1, 200 s: commissioning, a 3-phase "
+                       "fault at 50 s, 7-8b out from 80 s", "step": _percentiles(ns),
+              "target_p99_us": TARGET_P99_US, "deadline_us": 2000.0,
+              "states_replayed_as_recorded": replayed == trace["states"],
+              "counters": trace["counters"],
+              "by_state": {state: _percentiles(ns[per_state == state])
+                           for state in dict.fromkeys(replayed)}}
+    result["p99_within_target"] = result["step"]["p99_us"] <= TARGET_P99_US
+    result["max_within_deadline"] = result["step"]["max_us"] <= 2000.0
+    return result
+
+
+ADAPTIVE_TARGET_S = 1800.0
+"""The whole ``upfc-hil study adaptive`` on this 2-core machine (issue 11)."""
+
+
+def adaptive_bench() -> dict:
+    """The reduced adaptive study (``upfc-hil study adaptive --quick``), timed, in a scratch
+    folder; the whole study's wall time is in its own output (adaptive.md)."""
+    from tools.adaptive_study import reduced, run_study
+
+    with tempfile.TemporaryDirectory() as scratch:
+        started = time.perf_counter()
+        result = run_study(Path(scratch), reduced(), progress=False)
+        wall = time.perf_counter() - started
+    summary = result["summary"]
+    return {"study": "reduced: 210 and 300 MW over 400 km, A, quiet 1 and 20 s, seed 1",
+            "wall_s": wall, "cases": summary["cases"],
+            "pi+st": summary["pi+st"], "oracle": summary["oracle"],
+            "targets": summary.get("targets"),
+            "warm_start": {k: v for k, v in summary["warm_start"].items() if k != "rows"},
+            "full_study_target_s": ADAPTIVE_TARGET_S}
 
 
 def controller_bench(repeats: int = 5) -> dict:

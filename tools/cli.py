@@ -62,15 +62,34 @@ def _cmd_siso(args: argparse.Namespace) -> int:
     return 0 if run.summary["stable"] else 1
 
 
+def _addon_model(args: argparse.Namespace) -> dict | None:
+    from controller.addon import load_model
+
+    return None if args.model_in is None else load_model(args.model_in)
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from emulator.scenarios import load_scenario
+    from bridge.wire import ADDON_VARIANTS, LAYOUT_TWO_AREA
+    from controller.addon import save_model
+    from controller.profiles import addon_overrides
+    from emulator.scenarios import load_scenario, with_ambient
     from tools.simulate import make_plant, simulate, write_outputs
 
     scenario = load_scenario(args.scenario)
+    if args.ambient or args.ambient_seed is not None:
+        scenario = with_ambient(scenario, args.ambient_seed)
+    overrides = (addon_overrides(LAYOUT_TWO_AREA, args.controller, probe=not args.no_probe)
+                 if args.controller in ADDON_VARIANTS else None)
     plant = make_plant(scenario, args.controller, args.dt, args.loads, args.saturation)
     result = simulate(scenario, args.controller, dt=args.dt, duration=args.duration,
-                      plant=plant)
+                      plant=plant, st_params=overrides, addon_model=_addon_model(args))
     paths = write_outputs(result, _writable_dir(args.out)) if args.out else {}
+    if args.model_out:
+        if result.model is None:
+            raise ValueError(f"no self-tuning model in service at the end of the run to write "
+                             f"to {args.model_out} (controller {args.controller})")
+        paths["model"] = save_model(result.model, args.model_out, scenario=scenario.name,
+                                    made_by="upfc-hil simulate --model-out")
     summary = {**result.summary, "outputs": {k: str(v) for k, v in paths.items()}}
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -79,7 +98,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
               f"{args.dt * 1e3:g} ms in {summary['wall_s']:.3f} s "
               f"({summary['real_time_factor']:.0f}x real time)")
         for key in ("completed", "p78_initial_mw", "p78_final_mw", "p78_swing_first_5s_mw",
-                    "p78_swing_last_5s_mw", "max_speed_deviation", "max_abs_delta_m_se"):
+                    "p78_swing_last_5s_mw", "max_speed_deviation", "max_abs_delta_m_se",
+                    "alpha_range", "addon_mode", "addon_events"):
+            if key not in summary:
+                continue
             value = summary[key]
             print(f"  {key:<26} {value:.4g}" if isinstance(value, float)
                   else f"  {key:<26} {value}")
@@ -142,6 +164,7 @@ def _cmd_emulator(args: argparse.Namespace) -> int:
         run_id=args.run_id, duration=args.duration, dt=args.dt, mode=args.mode,
         publish_every=args.publish_every, watchdog_periods=args.watchdog_periods,
         wait_peer_s=args.wait_peer, seed=args.seed, setting=args.controller,
+        ambient=args.ambient, ambient_seed=args.ambient_seed,
         answer_window=args.answer_window, delay_s=args.delay, jitter_s=args.delay_jitter,
         delay_seed=args.delay_seed, meas_delay_s=args.meas_delay,
         meas_jitter_s=args.meas_delay_jitter,
@@ -152,13 +175,12 @@ def _cmd_emulator(args: argparse.Namespace) -> int:
 def _cmd_controller(args: argparse.Namespace) -> int:
     from controller.process import ControllerOptions, ControllerProcess
 
-    overrides = {k: v for k, v in (("alpha_min", args.alpha_min),) if v is not None}
-    if args.u_limit is not None:
-        overrides.update(u_min=-args.u_limit, u_max=args.u_limit)
     options = ControllerOptions(
         out=_writable_dir(args.out), prefix=args.prefix, run_id=args.run_id, ts=args.ts,
         deadline=args.deadline, mode=args.mode, duration=args.duration,
-        wait_peer_s=args.wait_peer, overrides=overrides,
+        wait_peer_s=args.wait_peer, addon=args.addon, u_limit=args.u_limit,
+        alpha_min=args.alpha_min, probe=not args.no_probe, model_in=args.model_in,
+        model_out=args.model_out,
         session=_secured_session(args, "controller", listen=False), **_realtime_options(args))
     return ControllerProcess(options).run()
 
@@ -182,8 +204,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
         rt += ["--secure", *(["--credentials", str(args.credentials)] if args.credentials
                              else []), *(["--tls-dir", str(args.tls_dir)] if args.tls_dir
                                          else [])]
-    emulator_extra = [*rt, *(["--cpu", "0"] if args.pin else [])]
-    controller_extra = [*rt, *(["--cpu", "1"] if args.pin else [])]
+    emulator_extra = [*rt, *(["--cpu", "0"] if args.pin else []),
+                      "--controller", args.controller,
+                      *(["--ambient"] if args.ambient else []),
+                      *(["--ambient-seed", str(args.ambient_seed)]
+                        if args.ambient_seed is not None else [])]
+    controller_extra = [*rt, *(["--cpu", "1"] if args.pin else []),
+                        "--addon", args.controller,
+                        *(["--no-probe"] if args.no_probe else []),
+                        *(["--model-in", str(args.model_in)] if args.model_in else []),
+                        *(["--model-out", str(args.model_out)] if args.model_out else [])]
     return run_pair(args.scenario, args.duration, _writable_dir(args.out), args.mode,
                     emulator_extra, controller_extra,
                     scheme="tls" if args.tls_dir else "tcp")
@@ -284,14 +314,40 @@ def _cmd_study_delay(args: argparse.Namespace) -> int:
 
 
 def _cmd_study_commission(args: argparse.Namespace) -> int:
-    from tools.commission import Probe, commission, write_model
+    from controller.addon import save_model
+    from tools.commission import Probe, commission, commission_addon, write_model
 
-    model = commission(Probe(condition=args.condition, amplitude=args.amplitude,
-                             duration_s=args.duration, seed=args.seed))
-    path = write_model(model, args.out)
-    print(json.dumps({k: model[k] for k in ("theta", "fit_residual_rms", "signal_rms",
-                                             "modes")}, indent=2))
+    if args.addon == "pi+st":
+        model = commission_addon(args.condition, args.seed, args.amplitude, args.duration)
+        path = save_model(model, args.out or Path("runs/commission/two_area_addon_model.json"))
+        print(json.dumps({k: model[k] for k in ("theta", "mode", "validity",
+                                                 "commissioned_at_s")}, indent=2))
+    else:
+        probe = Probe(condition=args.condition, seed=args.seed,
+                      **{k: v for k, v in (("amplitude", args.amplitude),
+                                           ("duration_s", args.duration)) if v is not None})
+        model = commission(probe)
+        path = write_model(model, args.out or Path("runs/commission/two_area_model.json"))
+        print(json.dumps({k: model[k] for k in ("theta", "fit_residual_rms", "signal_rms",
+                                                 "modes")}, indent=2))
     print(f"wrote {path}")
+    return 0
+
+
+def _cmd_study_adaptive(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from tools.adaptive_study import AdaptiveStudy, reduced, run_study
+
+    study = reduced() if args.quick else AdaptiveStudy()
+    if args.seeds:
+        study = dataclasses.replace(study, seeds=tuple(range(1, args.seeds + 1)))
+    out = _writable_dir(args.out)
+    result = run_study(out, study, workers=args.workers, progress=not args.quiet)
+    print((out / "adaptive.md").read_text(), end="")
+    print(f"wrote {out / 'adaptive.md'}, adaptive.json, adaptive.csv and "
+          f"{len(result['figures'])} figures in {out / 'figures'} "
+          f"({result['meta']['wall_s'] / 60:.1f} min)")
     return 0
 
 
@@ -326,7 +382,28 @@ def _cmd_repair(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_addon_arguments(command: argparse.ArgumentParser) -> None:
+    """The self-tuning add-on's switches (batch runs and the controller process)."""
+    command.add_argument("--no-probe", action="store_true",
+                         help="pi+st never excites the plant: it waits for natural excitation "
+                              "to identify it")
+    command.add_argument("--model-in", type=Path, metavar="FILE",
+                         help="start pi+st warm from this model (from --model-out)")
+    command.add_argument("--model-out", type=Path, metavar="FILE",
+                         help="write pi+st's model in service at the end of the run")
+
+
+def add_ambient_arguments(command: argparse.ArgumentParser) -> None:
+    command.add_argument("--ambient", action="store_true",
+                         help="ambient excitation on: seeded load fluctuations at buses 7 and "
+                              "9 (the scenario file's \"ambient\", or the defaults)")
+    command.add_argument("--ambient-seed", type=int, metavar="N",
+                         help="seed of the ambient excitation (implies --ambient)")
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from bridge.wire import ADDON_VARIANTS
+
     parser = argparse.ArgumentParser(
         prog="upfc-hil",
         description="Real-time HIL bench for adaptive (self-tuning) UPFC oscillation damping.")
@@ -347,12 +424,16 @@ def build_parser() -> argparse.ArgumentParser:
     simulate = sub.add_parser("simulate", help="batch run of a scenario (I-A ... IV-G, "
                               "textbook, or a JSON file), faster than real time")
     simulate.add_argument("scenario", help="I-A ... IV-G, textbook, or a scenario .json file")
-    simulate.add_argument("--controller", choices=("none", "pi", "pi+st"), default="pi")
+    simulate.add_argument("--controller", choices=("none", "pi", *ADDON_VARIANTS), default="pi",
+                          help="pi+st: the self-tuning add-on; pi+st-fixed: the first round's "
+                               "add-on; pi+st-spec: the paper's as SPEC-ST specifies it")
     simulate.add_argument("--duration", type=positive_float,
                           help="seconds (default: the scenario's, 20)")
     simulate.add_argument("--dt", type=positive_float, default=1e-3, help="step (0.001 s)")
     simulate.add_argument("--out", type=Path, help="write run.csv and run.rrd here")
     simulate.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_addon_arguments(simulate)
+    add_ambient_arguments(simulate)
     simulate.set_defaults(func=_cmd_simulate)
 
     modes = sub.add_parser("modes", help="electromechanical modes of the linearised plant")
@@ -404,9 +485,11 @@ def build_parser() -> argparse.ArgumentParser:
     emulator.add_argument("--watchdog-periods", type=positive_int, default=3,
                           help="controller periods without a valid control before the "
                                "add-on input returns to 0")
-    emulator.add_argument("--controller", choices=("none", "pi", "pi+st"), default="pi+st",
+    emulator.add_argument("--controller", choices=("none", "pi", *ADDON_VARIANTS),
+                          default="pi+st",
                           help="UPFC control setting of the plant (the add-on comes over "
-                               "the wire)")
+                               "the wire; every pi+st variant is PI plus the add-on input)")
+    add_ambient_arguments(emulator)
     emulator.add_argument("--seed", type=int, default=1, help="SISO noise seed")
     emulator.add_argument("--delay", type=float, default=0.0, metavar="S",
                           help="added transport delay of each control, plant seconds (0)")
@@ -430,8 +513,11 @@ def build_parser() -> argparse.ArgumentParser:
                             help="publish within this long of the wake-up deadline")
     controller.add_argument("--duration", type=positive_float,
                             help="stop after this long (default: when the emulator stops)")
+    controller.add_argument("--addon", choices=ADDON_VARIANTS, default="pi+st",
+                            help="the two-area plant's add-on (pi+st: the self-tuning one)")
     controller.add_argument("--alpha-min", type=float, help="override the plant profile")
     controller.add_argument("--u-limit", type=positive_float, help="override the profile")
+    add_addon_arguments(controller)
     process_arguments(controller)
     controller.set_defaults(func=_cmd_controller)
 
@@ -443,6 +529,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--rt-priority", type=int, metavar="P", help="SCHED_FIFO for both")
     run.add_argument("--pin", action="store_true", help="emulator on CPU 0, controller on 1")
     run.add_argument("--mlock", action="store_true")
+    run.add_argument("--controller", choices=ADDON_VARIANTS, default="pi+st",
+                     help="the add-on the controller runs (pi+st: the self-tuning one)")
+    add_addon_arguments(run)
+    add_ambient_arguments(run)
     add_security_arguments(run)
     live = run.add_mutually_exclusive_group()
     live.add_argument("--spawn", action="store_true",
@@ -529,16 +619,32 @@ def build_parser() -> argparse.ArgumentParser:
     dm.add_argument("--quiet", action="store_true")
     dm.set_defaults(func=_cmd_study_delay)
 
-    com = studies.add_parser("commission", help="probe the plant open loop (PRBS on the "
-                             "add-on input) and fit the add-on's starting model")
+    com = studies.add_parser("commission", help="commission an add-on at one condition: the "
+                             "self-tuning one commissions itself (its probe, ambient on); the "
+                             "fixed one is probed open loop and fitted offline")
+    com.add_argument("--addon", choices=("pi+st", "pi+st-fixed"), default="pi+st",
+                     help="whose model (pi+st: controller/data/two_area_addon_model.json; "
+                          "pi+st-fixed: controller/data/two_area_model.json)")
     com.add_argument("--condition", default="II", help="I, II, III or IV (II)")
-    com.add_argument("--amplitude", type=positive_float, default=0.05,
-                     help="PRBS amplitude on delta m_se (0.05)")
-    com.add_argument("--duration", type=positive_float, default=18.5, help="seconds (18.5)")
-    com.add_argument("--seed", type=int, default=1)
-    com.add_argument("--out", type=Path, default=Path("runs/commission/two_area_model.json"),
-                     help="the model JSON (the packaged one: controller/data/two_area_model.json)")
+    com.add_argument("--amplitude", type=positive_float,
+                     help="PRBS amplitude on delta m_se (pi+st: its own, 0.055; fixed: 0.05)")
+    com.add_argument("--duration", type=positive_float,
+                     help="probing seconds (pi+st: its own, 40; fixed: 18.5)")
+    com.add_argument("--seed", type=int, default=1,
+                     help="PRBS seed (fixed) or ambient seed (pi+st)")
+    com.add_argument("--out", type=Path, help="the model JSON (default: runs/commission/...)")
     com.set_defaults(func=_cmd_study_commission)
+
+    ad = studies.add_parser("adaptive", help="the self-tuning add-on over the P78 x tie "
+                            "grid, disturbances A, E, G after quiet times, line-out cases, "
+                            "ambient on, against pi, pi+st-fixed, a warm start and an oracle")
+    ad.add_argument("--out", type=Path, default=Path("runs/adaptive"), help="output folder")
+    ad.add_argument("--quick", action="store_true",
+                    help="the bench's reduced study (2 conditions, A, 2 quiet times, 1 seed)")
+    ad.add_argument("--seeds", type=positive_int, help="ambient seeds 1..N (default 3)")
+    ad.add_argument("--workers", type=positive_int, help="worker processes (default: cores)")
+    ad.add_argument("--quiet", action="store_true", help="no progress bar")
+    ad.set_defaults(func=_cmd_study_adaptive)
 
     keys = sub.add_parser("keys", help="make a run's credentials (random passwords) and TLS "
                           "certificates for authenticated actuation")

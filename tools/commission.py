@@ -1,4 +1,10 @@
-"""Commissioning the add-on: a probing test of the plant and the model it starts from.
+"""Commissioning the add-ons: the models they start from.
+
+``commission_addon`` lets the self-tuning add-on commission itself (its own probe, with
+ambient excitation) and returns its model: the packaged
+``controller/data/two_area_addon_model.json`` that ``pi+st`` starts warm from in Table II.
+
+The rest is the fixed add-on's (``pi+st-fixed``) commissioning:
 
 The self-tuning add-on cannot learn the inter-area dynamics from nothing inside the few seconds
 of a fault's ringdown: under its own pole-shift feedback the ARX regressors are linearly
@@ -20,8 +26,10 @@ from pathlib import Path
 import numpy as np
 from scipy.signal import lfilter
 
+from controller.addon import SelfTuningAddon
 from controller.profiles import ADDON_CONDITIONING
 from controller.self_tuning import prefilter_coefficients
+from emulator.ambient import Ambient
 from emulator.scenarios import CONDITIONS
 from emulator.two_area import TwoAreaPlant
 from tools.simulate import ST_SAMPLE_S
@@ -102,3 +110,35 @@ def write_model(model: dict, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(model, indent=2) + "\n")
     return path
+
+
+def commission_addon(condition: str = "II", seed: int = 1, probe_amplitude: float | None = None,
+                     commission_s: float | None = None, dt: float = 1e-3) -> dict:
+    """The self-tuning add-on commissioning itself: it probes the plant at ``condition`` with
+    ambient excitation (seed ``seed``) from no model until its model is in service; returns
+    that model with how it was made (what ``pi+st`` starts warm from). The probe's amplitude
+    and duration default to the add-on's own."""
+    if condition not in CONDITIONS:
+        raise ValueError(f"unknown condition {condition!r}; use {', '.join(CONDITIONS)}")
+    ambient = Ambient(seed=seed)
+    addon = SelfTuningAddon(**{k: v for k, v in (("probe_amplitude", probe_amplitude),
+                                                 ("commission_s", commission_s))
+                               if v is not None})
+    probe_amplitude = addon.config.probe_amplitude
+    commission_s = addon.config.commission_s
+    plant = TwoAreaPlant(CONDITIONS[condition], "pi+st", dt, ambient=ambient)
+    plant.reset()
+    every = round(ST_SAMPLE_S / dt)
+    limit = round(4 * commission_s / ST_SAMPLE_S)
+    for _ in range(limit):
+        plant.u = addon.step(*plant.controller_inputs())
+        if addon.in_service:
+            break
+        for _ in range(every):
+            plant.step()
+    else:
+        raise RuntimeError(f"the add-on found no usable mode at condition {condition} in "
+                           f"{4 * commission_s:g} s of probing")
+    return {**addon.model(), "condition": condition, "ambient": ambient.as_dict(),
+            "probe_amplitude": probe_amplitude, "commission_s": commission_s,
+            "commissioned_at_s": plant.time, "made_by": "upfc-hil study commission"}

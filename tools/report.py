@@ -30,8 +30,8 @@ ROLES = ("emulator", "controller")
 SISO_TRAJECTORY_WIDTH = 4
 """time, u, y, y_ref: the SISO rig's measurement is [y, y_ref]."""
 LOOKED_FOR = ("emulator-stats.json", "controller-stats.json", "emulator-trajectory.npy",
-              "run.csv", "run.json", "siso.json", "siso.png", "table2.md", "figures/*.png",
-              "screenshot.png", "*.rrd")
+              "run.csv", "run.json", "siso.json", "siso.png", "table2.md", "adaptive.md",
+              "figures/*.png", "screenshot.png", "*.rrd")
 
 SIMULATE_FIGURES = (
     ("steps", "steps"),
@@ -405,12 +405,17 @@ def _siso_section(run_dir: Path) -> list[str]:
     return blocks
 
 
-def _table2_section(run_dir: Path) -> list[str]:
-    table = run_dir / "table2.md"
-    figures = sorted(p for p in (run_dir / "figures").glob("*.png") if p.is_file())
+ADAPTIVE_FIGURES = "adaptive-*.png"
+
+
+def _study_section(run_dir: Path, title: str, table_name: str, adaptive: bool) -> list[str]:
+    """A study's markdown table and its figures (the adaptive study's, or all the others)."""
+    table = run_dir / table_name
+    figures = sorted(p for p in (run_dir / "figures").glob("*.png") if p.is_file()
+                     and p.match(ADAPTIVE_FIGURES) == adaptive)
     if not (table.is_file() or figures):
         return []
-    blocks = ["## Table II study"]
+    blocks = [f"## {title}"]
     if table.is_file():
         try:
             blocks.append(table.read_text().strip())
@@ -420,6 +425,15 @@ def _table2_section(run_dir: Path) -> list[str]:
         blocks.append("### Figures")
         blocks += [_image(run_dir, p, p.stem) for p in figures]
     return blocks
+
+
+def _table2_section(run_dir: Path) -> list[str]:
+    return _study_section(run_dir, "Table II study", "table2.md", adaptive=False)
+
+
+def _adaptive_section(run_dir: Path) -> list[str]:
+    """``upfc-hil study adaptive``'s summary and its grid figures."""
+    return _study_section(run_dir, "Adaptive study", "adaptive.md", adaptive=True)
 
 
 def _viewer_section(run_dir: Path) -> list[str]:
@@ -442,7 +456,7 @@ def _recordings_section(run_dir: Path) -> list[str]:
 
 
 SECTIONS = (_realtime_section, _simulate_section, _siso_section, _table2_section,
-            _viewer_section, _recordings_section)
+            _adaptive_section, _viewer_section, _recordings_section)
 
 
 def render_report(run_dir: Path) -> Path:

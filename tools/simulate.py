@@ -1,4 +1,4 @@
-"""Batch runs of the two-area system: plant and (for pi+st) the self-tuning add-on in one
+"""Batch runs of the two-area system: plant and (for pi+st and its variants) the add-on in one
 process, as fast as the machine allows. This is the one place that composes both sides
 without a wire (ARCHITECTURE: batch mode)."""
 
@@ -11,20 +11,23 @@ import numpy as np
 
 from bridge.delay import DelayLine
 from bridge.recording import save_columns
-from bridge.wire import LAYOUT_TWO_AREA
-from controller import SelfTuningController
-from controller.profiles import addon_profile
+from bridge.wire import ADDON_VARIANTS, CONTROL_STATUS, LAYOUT_TWO_AREA
+from controller.addon import SelfTuningAddon
+from controller.profiles import make_addon
 from emulator import dynamics as dyn
 from emulator.scenarios import Scenario
-from emulator.two_area import MachineModel, TwoAreaPlant, UpfcModel
+from emulator.two_area import MachineModel, TwoAreaPlant, UpfcModel, plant_setting
 
 ST_SAMPLE_S = 0.02
 """The add-on's sample time (the paper's 20 ms)."""
 COLUMNS = ("t", "p78_mw", "q78_mvar", "p_line_mw", "q_line_mvar", "v7_pu", "v_dc_pu", "m_se",
            "delta_m_se", "m_sh", "delta_sh", "omega_g1", "omega_g2", "omega_g3", "omega_g4",
-           "alpha")
-"""The plant and alpha columns of every run; a ``pi+st`` run adds the identified parameters
-(``a1`` .. ``a_na``, ``b1`` .. ``b_nb``, held between controller samples)."""
+           "alpha", "status", "mode_hz", "mode_damping", "validity", "validity_identifier")
+"""The plant and add-on columns of every run (NaN without an add-on; the add-on's held
+between its samples): alpha, its status code (``bridge.wire.CONTROL_STATUS``), the frequency
+and damping ratio of the mode its law works on, and the validity scores of its model in
+service and of its identifier's estimate. An add-on run then adds the identified parameters
+(``a1`` .. ``a_n``, ``b1`` .. ``b_n``)."""
 
 
 @dataclass
@@ -37,6 +40,8 @@ class SimulationResult:
     wall_s: float
     summary: dict
     columns: tuple[str, ...] = COLUMNS
+    model: dict | None = None
+    """The self-tuning add-on's model in service at the end (for ``--model-out``)."""
 
     def column(self, name: str) -> np.ndarray:
         return self.data[:, self.columns.index(name)]
@@ -45,25 +50,28 @@ class SimulationResult:
 def make_plant(scenario: Scenario, setting: str, dt: float = 1e-3,
                load_model: str = "impedance", saturation: bool = False,
                upfc: UpfcModel | None = None) -> TwoAreaPlant:
-    """The plant of ``scenario``: its condition and events, the chosen models and gains."""
-    return TwoAreaPlant(scenario.condition, setting, dt, events=scenario.events,
+    """The plant of ``scenario``: its condition, events and ambient excitation, the chosen
+    models and gains."""
+    return TwoAreaPlant(scenario.condition, plant_setting(setting), dt, events=scenario.events,
                         machine=MachineModel(saturation=saturation), upfc=upfc,
-                        load_model=load_model)
+                        load_model=load_model, ambient=scenario.ambient)
 
 
 def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
              duration: float | None = None, plant: TwoAreaPlant | None = None,
              st_params: dict | None = None, delay_s: float = 0.0, jitter_s: float = 0.0,
-             delay_seed: int = 1, meas_delay_s: float = 0.0, meas_jitter_s: float = 0.0
-             ) -> SimulationResult:
-    """Run ``scenario`` under ``setting``; the plant may be passed in already built.
+             delay_seed: int = 1, meas_delay_s: float = 0.0, meas_jitter_s: float = 0.0,
+             addon_model: dict | None = None) -> SimulationResult:
+    """Run ``scenario`` under ``setting`` (none, pi, or an add-on variant of
+    ``controller.profiles.ADDON_VARIANTS``); the plant may be passed in already built.
+    ``st_params`` override the add-on's parameters, ``addon_model`` starts pi+st warm.
     ``delay_s`` (+ up to ``jitter_s``) delays each add-on control on its way to the plant,
     ``meas_delay_s`` (+ ``meas_jitter_s``) each measurement on its way to the add-on, as the
     emulator's ``--delay`` and ``--meas-delay`` do (bridge.delay)."""
     duration = scenario.duration_s if duration is None else duration
     if not duration > 0:
         raise ValueError(f"duration must be positive, got {duration}")
-    if setting == "pi+st" and scenario.condition is None:
+    if setting in ADDON_VARIANTS and scenario.condition is None:
         raise ValueError("the textbook system has no UPFC: use --controller none")
     late = [e.start_s for e in scenario.events if e.start_s >= duration]
     if late:
@@ -75,19 +83,19 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
     every = max(1, round(ST_SAMPLE_S / dt))
     ctl = None
     columns = COLUMNS
-    if setting == "pi+st":
-        ctl = SelfTuningController(**{**addon_profile(LAYOUT_TWO_AREA), **(st_params or {})})
+    if setting in ADDON_VARIANTS:
+        ctl = make_addon(LAYOUT_TWO_AREA, setting, st_params, addon_model)
         columns += tuple(ctl.theta_names)
     data = np.empty((n, len(columns)))
-    theta = np.full(len(columns) - len(COLUMNS), np.nan)
+    addon = np.full(len(columns) - COLUMNS.index("alpha"), np.nan)
     omega_rows = [k * dyn.N_STATES + dyn.OMEGA for k in range(len(plant.gen_rows))]
     vdc_row = plant.x.size - dyn.N_UPFC + dyn.U_VDC
     alg = plant.alg
-    alpha = np.nan
     line = DelayLine.of_seconds(delay_s, jitter_s, dt, delay_seed)
     meas_line = DelayLine.of_seconds(meas_delay_s, meas_jitter_s, dt, delay_seed + 1)
     first_inputs = None
-    _warm_up(plant, ctl is not None)
+    events: list[dict] = []
+    _warm_up(plant, ctl)
     started = time.perf_counter()
     for k in range(n):
         if ctl is not None and k % every == 0:
@@ -95,8 +103,10 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
             first_inputs = first_inputs or inputs
             meas_line.push(k, inputs)
             line.push(k, ctl.step(*meas_line.held(k, first_inputs)))
-            alpha = ctl.alpha
-            theta = ctl.theta
+            status = ctl.status_code
+            if not events or events[-1]["code"] != status:
+                events.append({"t": k * dt, "code": status, "status": CONTROL_STATUS[status]})
+            addon[:] = (ctl.alpha, status, *ctl.mode, *ctl.validity, *ctl.theta)
         if ctl is not None and (u := line.due(k)) is not None:
             plant.u = u
         plant.step()
@@ -110,27 +120,27 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
         row[9] = alg[dyn.A_MSH]
         row[10] = alg[dyn.A_DSH]
         row[11:15] = plant.x[omega_rows]
-        row[15] = alpha
-        row[16:] = theta
+        row[15:] = addon
         if not np.isfinite(row[1]) or abs(row[11] - 1.0) > 0.2:
             data = data[: k + 1]
             break
     wall = time.perf_counter() - started
-    result = SimulationResult(scenario, setting, dt, data, wall, {}, columns)
-    result.summary = summarise(result, n, ctl)
+    model = ctl.model() if isinstance(ctl, SelfTuningAddon) and ctl.in_service else None
+    result = SimulationResult(scenario, setting, dt, data, wall, {}, columns, model)
+    result.summary = summarise(result, n, ctl, events)
     return result
 
 
-def _warm_up(plant: TwoAreaPlant, with_controller: bool) -> None:
+def _warm_up(plant: TwoAreaPlant, ctl) -> None:
     """Load (or compile) every kernel the loop calls, so wall_s times the loop alone."""
     plant.step()
     plant.measurement()
     plant.reset()
-    if with_controller:
-        SelfTuningController().step(0.0)
+    if ctl is not None:
+        type(ctl)().step(0.0)
 
 
-def summarise(result: SimulationResult, n_planned: int, ctl) -> dict:
+def summarise(result: SimulationResult, n_planned: int, ctl, events: list[dict]) -> dict:
     t = result.column("t")
     p78 = result.column("p78_mw")
     completed = len(t) == n_planned
@@ -159,6 +169,15 @@ def summarise(result: SimulationResult, n_planned: int, ctl) -> dict:
     }
     if ctl is not None:
         summary["st_counters"] = ctl.counters
+        summary["addon_events"] = events
+        alpha = result.column("alpha")
+        summary["alpha_range"] = [float(np.nanmin(alpha)), float(np.nanmax(alpha))]
+        freq, damping = ctl.mode
+        summary["addon_mode"] = {"freq_hz": float(freq), "damping_ratio": float(damping)}
+        if isinstance(ctl, SelfTuningAddon):
+            freq, damping = ctl.identified_mode
+            summary["addon_identified_mode"] = {"freq_hz": float(freq),
+                                                "damping_ratio": float(damping)}
     return summary
 
 
@@ -176,11 +195,19 @@ def write_outputs(result: SimulationResult, out: Path) -> dict[str, Path]:
         "plant/voltages": np.column_stack([col("v7_pu"), col("v_dc_pu")]),
         "plant/speeds": result.data[:, 11:15],
         "controller/alpha": col("alpha"),
+        "controller/mode": np.column_stack([col("mode_hz"), 100.0 * col("mode_damping")]),
+        "controller/validity": np.column_stack([col("validity"),
+                                                col("validity_identifier")]),
+        "controller/status": col("status"),
         **({"controller/theta": result.data[:, len(COLUMNS):]}
            if len(result.columns) > len(COLUMNS) else {}),
     }, names={"plant/output": ["P78 (MW)", "UPFC line P (MW)"],
               "plant/m_se": ["m_se", "delta m_se (u)"],
               "plant/voltages": ["V7", "V_dc"],
               "plant/speeds": ["G1", "G2", "G3", "G4"],
-              "controller/theta": list(result.columns[len(COLUMNS):])})
+              "controller/mode": ["mode frequency (Hz)", "mode damping (%)"],
+              "controller/validity": ["model in service", "identifier's estimate"],
+              "controller/theta": list(result.columns[len(COLUMNS):])},
+        notes=[(e["t"], "events/controller", f"add-on: {e['status']}")
+               for e in result.summary.get("addon_events", [])])
     return paths

@@ -1,10 +1,12 @@
 """Studies over batch runs: the paper's Table II and the simplex tuning of the UPFC PI gains.
 
-Table II: every Table I run (condition and disturbance) under ``none``, ``pi`` and ``pi+st``
-(and, when tuned gains are given, ``pi`` with them), each a batch simulation in a worker
-process; the inter-area mode is estimated from the tie-line power P78 by the matrix pencil
-(``tools.ringdown``) over a window that opens after the disturbance is cleared, as the paper
-applies Prony analysis to the short-circuit response of P78.
+Table II: every Table I run (condition and disturbance) under ``none``, ``pi``, ``pi+st`` (the
+self-tuning add-on in service, started warm from the model it commissioned itself at
+condition II), ``pi+st-fixed`` and ``pi+st-spec`` (and, when tuned gains are given, ``pi``
+with them), each a batch simulation in a worker process; the inter-area mode is estimated
+from the tie-line power P78 by the matrix pencil (``tools.ringdown``) over a window that opens
+after the disturbance is cleared, as the paper applies Prony analysis to the short-circuit
+response of P78.
 
 PI tuning: the paper's UPFC PI gains were "optimised using multiple time-domain simulation
 based simplex" at condition II (its ref. [19]); here scipy's Nelder-Mead minimises the summed
@@ -24,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.profiles import SPEC_ST_ADDON
+from controller.profiles import warm_model
 from emulator.scenarios import TABLE_I, Scenario, load_scenario
 from emulator.two_area import UpfcModel
 from tools.figures import pyplot
@@ -32,8 +34,8 @@ from tools.ringdown import RingdownError, analyse, dominant_mode
 from tools.simulate import SimulationResult, make_plant, simulate, write_outputs
 
 SETTINGS = ("none", "pi", "pi+st")
-SPEC_LABEL = "pi+st-spec"
-"""The Table II column of the add-on as SPEC-ST specifies it (``controller.profiles``)."""
+"""The settings the Table II targets order; the table adds pi+st-fixed and pi+st-spec."""
+EXTRA_ADDONS = ("pi+st-fixed", "pi+st-spec")
 TUNED_LABEL = "pi-tuned"
 """The extra Table II column: ``pi`` with the gains found by ``tune-pi``."""
 PAPER_TABLE_II = {
@@ -63,7 +65,7 @@ class StudyRun:
 
     scenario: str
     setting: str
-    """The plant setting: none, pi or pi+st."""
+    """none, pi or an add-on variant (bridge.wire.ADDON_VARIANTS)."""
     label: str
     """The study column it fills (the setting, or ``pi-tuned``)."""
     duration_s: float = DEFAULT_DURATION_S
@@ -78,12 +80,14 @@ class StudyRun:
     """Added transport delay of the add-on's controls (bridge.delay)."""
     meas_delay_s: float = 0.0
     """... and of the measurements on their way to it."""
+    warm: bool = False
+    """pi+st starts warm from its packaged condition-II commissioning (``warm_model``)."""
 
 
 def analysis_window(scenario: Scenario, last_sample_s: float) -> tuple[float, float]:
-    """From WINDOW_DELAY_S after the last event ends to the run's last sample."""
-    cleared = max((e.end_s for e in scenario.events), default=0.0)
-    return cleared + WINDOW_DELAY_S, last_sample_s
+    """From WINDOW_DELAY_S after the last disturbance is over (a line out for good counts
+    from its start) to the run's last sample."""
+    return scenario.disturbance_end_s(last_sample_s) + WINDOW_DELAY_S, last_sample_s
 
 
 def upfc_model(gains: Iterable[tuple[str, float]] = ()) -> UpfcModel:
@@ -103,7 +107,8 @@ def study_row(run: StudyRun) -> dict:
     plant = make_plant(scenario, run.setting, run.dt, upfc=upfc_model(run.gains))
     result = simulate(scenario, run.setting, dt=run.dt, duration=run.duration_s, plant=plant,
                       st_params=dict(run.st_params), delay_s=run.delay_s,
-                      meas_delay_s=run.meas_delay_s)
+                      meas_delay_s=run.meas_delay_s,
+                      addon_model=warm_model() if run.warm else None)
     if run.out is not None:
         write_outputs(result, Path(run.out))
     return inter_area_row(run, scenario, result)
@@ -121,7 +126,10 @@ def inter_area_row(run: StudyRun, scenario: Scenario, result: SimulationResult) 
            "window_s": [start, end],
            "p78_rms_mw": float(np.sqrt(np.mean((p78[window] - p78[-1]) ** 2))),
            "completed": bool(result.summary["completed"]), "wall_s": result.wall_s,
-           "note": ""}
+           "note": "", "alpha_range": result.summary.get("alpha_range"),
+           "law_mode": result.summary.get("addon_mode"),
+           "identified_mode": result.summary.get("addon_identified_mode",
+                                                 result.summary.get("addon_mode"))}
     if not row["completed"]:
         row["note"] = "the run lost synchronism before its end"
         return row
@@ -157,15 +165,16 @@ def table2_runs(out: Path | None, scenarios: Sequence[str] = TABLE_I,
                 duration_s: float = DEFAULT_DURATION_S, dt: float = 1e-3,
                 tuned_gains: dict | None = None, st_params: dict | None = None
                 ) -> list[StudyRun]:
-    """Every scenario under every setting, the SPEC-ST add-on, and ``pi-tuned`` when gains
-    are given; ``st_params`` override the add-on's profile in the ``pi+st`` column."""
+    """Every scenario under every setting (pi+st warm, in service), the fixed and SPEC-ST
+    add-ons, and ``pi-tuned`` when gains are given; ``st_params`` override the self-tuning
+    add-on's parameters in the ``pi+st`` column."""
     st = tuple(sorted((st_params or {}).items()))
-    columns = [(s, s, (), st if s == "pi+st" else ()) for s in SETTINGS]
-    columns.append(("pi+st", SPEC_LABEL, (), tuple(sorted(SPEC_ST_ADDON.items()))))
+    columns = [(s, s, (), st if s == "pi+st" else ()) for s in (*SETTINGS, *EXTRA_ADDONS)]
     if tuned_gains:
         columns.append(("pi", TUNED_LABEL, tuple(sorted(tuned_gains.items())), ()))
     return [StudyRun(name, setting, label, duration_s, dt, gains, params,
-                     None if out is None else str(out / "runs" / name / label))
+                     None if out is None else str(out / "runs" / name / label),
+                     warm=setting == "pi+st")
             for name in scenarios for setting, label, gains, params in columns]
 
 
@@ -283,6 +292,19 @@ def table2_markdown(rows: list[dict], verdict: dict, meta: dict) -> str:
         lines.append(f"| {name} | " + " | ".join(
             f"{by_key[(name, label)]['p78_rms_mw']:.2f}" if (name, label) in by_key else "-"
             for label in labels) + " |")
+    adapted = [r for r in rows if r["setting"] == "pi+st" and r.get("alpha_range")]
+    if adapted:
+        lines += ["", "The self-tuning add-on (pi+st) in each run: alpha's range, the mode its "
+                  "law works on, and the mode of its identifier's estimate at the end of the "
+                  "run (after the fault):", "",
+                  "| Run | alpha min | alpha max | law's mode (Hz / %) | identified at the end "
+                  "(Hz / %) |", "|---|---|---|---|---|"]
+        for r in adapted:
+            law, ident = r["law_mode"], r["identified_mode"]
+            lines.append(f"| {r['condition']}-{r['disturbance']} | {r['alpha_range'][0]:.4f} | "
+                         f"{r['alpha_range'][1]:.4f} | {law['freq_hz']:.3f} / "
+                         f"{100 * law['damping_ratio']:.1f} | {ident['freq_hz']:.3f} / "
+                         f"{100 * ident['damping_ratio']:.1f} |")
     notes = [r for r in rows if r["note"]]
     if notes:
         lines += ["", "Runs without a mode estimate:", ""]
@@ -311,6 +333,7 @@ FIGURES = (
     ("fig11", "I-A", "m_se", "Overall modulation of m_se for a Type A disturbance"),
     ("fig12", "I-A", "u_alpha", "ST controller output for a Type A disturbance"),
     ("fig14", "I-A", "theta", "Identified system parameters for a Type A disturbance"),
+    ("fig15", "I-A", "poles", "The law's mode: model pole and shifted pole, 1-6 s"),
     ("fig16", "I-B", "p78_alpha", "Type B disturbance: tie-line power and alpha"),
     ("fig17", "II-C", "p78", "System response to a Type C disturbance"),
     ("fig18", "II-D", "p78", "Inter-area power oscillations for a Type D disturbance"),
@@ -342,6 +365,10 @@ def write_figures(out: Path, scenarios: Sequence[str]) -> list[Path]:
         runs = {s: load_run(out / "runs" / name / s) for s in ("pi", "pi+st")
                 if (out / "runs" / name / s / "run.csv").exists()}
         if "pi+st" not in runs:
+            continue
+        if panels == "poles":
+            written.append(_pole_figure(runs["pi+st"], folder / f"{stem}-{name}.png",
+                                        f"{name}: {caption}"))
             continue
         draw = _PANELS[panels]
         fig, axes = plt.subplots(len(draw), 1, figsize=(9, 3.2 * len(draw)), sharex=True,
@@ -395,8 +422,49 @@ def _theta(prefix: str) -> Callable:
     return panel
 
 
+def _pole_figure(run: dict[str, np.ndarray], path: Path, title: str,
+                 window: tuple[float, float] = (1.0, 6.0)) -> Path:
+    """The paper's Fig. 15 for the add-on: the z-plane (20 ms) pole of the mode its law works
+    on, and where the pole-shift moved it (alpha p) at each sample of the window."""
+    plt = pyplot()
+    t = run["t"]
+    m = (t >= window[0]) & (t <= window[1]) & np.isfinite(run["mode_hz"])
+    f, zeta, alpha = run["mode_hz"][m], run["mode_damping"][m], run["alpha"][m]
+    w = 2 * np.pi * f / np.sqrt(np.maximum(1.0 - zeta ** 2, 1e-12))
+    p = np.exp((-zeta * w + 1j * 2 * np.pi * f) * 0.02)
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    circle = np.exp(1j * np.linspace(0.0, np.pi / 2, 200))
+    ax.plot(circle.real, circle.imag, color="0.6", lw=0.8, label="unit circle")
+    ax.plot(p.real, p.imag, "*", color="tab:blue", ms=9, label="model (open loop)")
+    shifted = alpha * p
+    image = ax.scatter(shifted.real, shifted.imag, c=t[m], marker="x", cmap="viridis",
+                       label="alpha p (closed loop, designed)")
+    fig.colorbar(image, ax=ax, label="time (s)")
+    if p.size:
+        lo = min(shifted.real.min(), p.real.min()) - 0.01
+        ax.set_xlim(lo, 1.002)
+        ax.set_ylim(0.0, max(p.imag.max(), 0.01) * 1.5)
+    ax.set_xlabel("Re z")
+    ax.set_ylabel("Im z")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower left", fontsize=8)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _mode(ax, runs):
+    run = runs["pi+st"]
+    ax.plot(run["t"], run["mode_hz"], label="mode frequency (Hz)", lw=1)
+    ax.plot(run["t"], 10.0 * run["mode_damping"], label="mode damping (x10)", lw=1)
+    ax.plot(run["t"], run["validity"], label="validity, model in service", lw=1)
+    ax.set_ylabel("the law's model")
+
+
 _PANELS = {"p78": (_p78,), "m_se": (_m_se,), "u_alpha": (_u, _alpha),
-           "theta": (_theta("a"), _theta("b")), "p78_alpha": (_p78, _alpha)}
+           "theta": (_theta("a"), _theta("b"), _mode), "p78_alpha": (_p78, _alpha)}
 
 
 # --- delay margin ----------------------------------------------------------------------------
@@ -419,7 +487,8 @@ def delay_margin(out: Path, scenario: str = "I-A", delays: Sequence[float] | Non
     load_scenario(scenario)
     key = "delay_s" if path == "control" else "meas_delay_s"
     runs = [StudyRun(scenario, "pi", "pi", duration_s)] + [
-        StudyRun(scenario, "pi+st", f"pi+st@{d:g}", duration_s, **{key: d}) for d in delays]
+        StudyRun(scenario, "pi+st", f"pi+st@{d:g}", duration_s, warm=True, **{key: d})
+        for d in delays]
     rows = run_all(runs, workers, progress)
     pi = rows[0]["damping_ratio"]
     by_delay = [{"delay_s": d, **{k: r[k] for k in ("freq_hz", "damping_ratio", "p78_rms_mw",

@@ -1,0 +1,628 @@
+"""``upfc-hil study adaptive``: does the self-tuning add-on tune itself anywhere in the range?
+
+Cases: every P78 x tie-length point of the grid whose power flow solves, under disturbances
+A, E and G that come a quiet time q after the add-on's commissioning ends (the same instant
+for every setting), and cases where circuit 7-8b opens for good and a second fault follows
+30 s later; ambient excitation on, several seeds (a case's figure is its median over seeds).
+Settings, paired on the same realisation of the ambient processes:
+
+- ``pi``: the PI controls alone, the reference of every ratio;
+- ``pi+st-fixed``: the add-on of the first round (a model commissioned offline at II);
+- ``pi+st``: the self-tuning add-on from no model (it probes, then damps);
+- ``pi+st-warm``: the same add-on started from the model it commissioned itself at II;
+- ``oracle``: the same law on a model the add-on's identifier fitted offline at the case's
+  own condition (60 s of probing without ambient), never re-identified.
+
+Runs share work: one quiet run per (condition, seed, setting) to the end of the longest quiet
+time, snapshots at each disturbance instant, and each disturbance run from its snapshot.
+A case counts when ``pi`` stays in synchronism through it in every seed (the relative rotor
+angle of the two areas' machines stays within 180 degrees and the run completes).
+"""
+
+import copy
+import csv
+import json
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, replace
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from bridge.wire import LAYOUT_TWO_AREA
+from controller.addon import SelfTuningAddon
+from controller.profiles import make_addon, warm_model
+from emulator.ambient import Ambient
+from emulator.modes import jacobian
+from emulator.power_flow import PowerFlowError
+from emulator.scenarios import DISTURBANCES, Event, parse_scenario
+from emulator.two_area import Condition, TwoAreaPlant
+from tools.figures import pyplot
+from tools.ringdown import RingdownError, analyse, dominant_mode
+
+SETTINGS = ("pi", "pi+st-fixed", "pi+st", "pi+st-warm", "oracle")
+OPEN_CASE = "open+"
+"""Disturbance label prefix of the line-out cases (``open+A``: 7-8b out, then fault A)."""
+SATURATED = 0.549
+"""|u| at or above this counts as saturated (the limit is 0.55)."""
+PI_UNSTABLE = 1e-3
+"""A grid point whose pi linearisation has an eigenvalue with a real part above this (1/s)
+is one where pi itself is small-signal unstable."""
+
+
+@dataclass(frozen=True)
+class AdaptiveStudy:
+    """What the study runs (the defaults: the issue's full study)."""
+
+    p78_mw: tuple[float, ...] = (150.0, 210.0, 300.0, 400.0)
+    tie_km: tuple[float, ...] = (250.0, 400.0, 600.0, 800.0)
+    disturbances: tuple[str, ...] = ("A", "E", "G")
+    quiet_s: tuple[float, ...] = (1.0, 5.0, 20.0, 60.0)
+    seeds: tuple[int, ...] = (1, 2, 3)
+    settings: tuple[str, ...] = SETTINGS
+    open_line: bool = True
+    open_after_s: float = 5.0
+    """The line-out cases: 7-8b opens this long after commissioning ends ..."""
+    second_fault: str = "E"
+    second_fault_after_s: float = 30.0
+    """... and this disturbance follows this long after."""
+    window_s: float = 20.0
+    window_delay_s: float = 0.5
+    dt: float = 1e-3
+    addon: tuple[tuple[str, object], ...] = ()
+    """Overrides of the self-tuning add-on's parameters (pi+st, its warm start, the oracle)."""
+    warm_start_seeds: tuple[int, ...] | None = (1, 2, 3)
+    """The warm-start check's ambient seeds (None: no check)."""
+
+    @property
+    def commission_s(self) -> float:
+        return SelfTuningAddon(**dict(self.addon)).config.commission_s
+
+
+def _window_rms(t: np.ndarray, p78: np.ndarray, start: float, length: float) -> float:
+    """RMS over [start, start + length] of P78 less its mean over the window's last 5 s."""
+    m = (t >= start) & (t <= start + length)
+    x = p78[m]
+    tail = x[t[m] >= start + length - 5.0]
+    return float(np.sqrt(np.mean((x - tail.mean()) ** 2)))
+
+
+def _damping(t: np.ndarray, p78: np.ndarray, start: float, end: float) -> float | None:
+    try:
+        mode = dominant_mode(analyse(t, p78, start=start, end=end), 0.2, 0.8)
+    except RingdownError:
+        return None
+    return float(mode.damping_ratio)
+
+
+def growing(t: np.ndarray, p78: np.ndarray, start: float, length: float = 60.0) -> bool:
+    """Over [start, start + length]: the P78 peak-to-peak of the last 10 s above 1.2 times
+    that of the 10 s before the last 20 s, plus 0.1 MW for noise."""
+    end = start + length
+    last = np.ptp(p78[(t >= end - 10.0) & (t <= end)])
+    before = np.ptp(p78[(t >= end - 30.0) & (t < end - 20.0)])
+    return bool(last > 1.2 * before + 0.1)
+
+
+class _Recorder:
+    """Per step: P78 (pu), the add-on input that reached the plant, the G1 - G3 rotor angle."""
+
+    def __init__(self, n: int, dt: float, t0: float) -> None:
+        self.t = t0 + dt * np.arange(n)
+        self.data = np.full((n, 3), np.nan)
+        self.n = 0
+
+    @property
+    def p78(self) -> np.ndarray:
+        """MW."""
+        return 100.0 * self.data[:, 0]
+
+    @property
+    def u(self) -> np.ndarray:
+        return self.data[:, 1]
+
+
+def _advance(plant: TwoAreaPlant, ctl, until_s: float, rec: _Recorder) -> bool:
+    """Step plant and add-on to ``until_s``; False when synchronism was lost (the two areas'
+    machines 180 degrees apart from where they started; the run stops)."""
+    every = round(0.02 / plant.dt)
+    k = round(plant.time / plant.dt)
+    k_end = round(until_s / plant.dt)
+    reference = rec.data[0, 2] if rec.n else None
+    while k < k_end:
+        if ctl is not None and k % every == 0:
+            plant.u = ctl.step(*plant.controller_inputs())
+        n = min(k_end - k, every - k % every)
+        plant.run(n, rec.data, rec.n)
+        chunk = rec.data[rec.n : rec.n + n]
+        reference = chunk[0, 2] if reference is None else reference
+        rec.n += n
+        k += n
+        if not (np.all(np.abs(chunk[:, 2] - reference) < math.pi)
+                and np.all(np.isfinite(chunk[:, 0]))):
+            return False
+    return True
+
+
+def _controller(setting: str, condition: Condition, models: dict, addon: dict):
+    if setting == "pi":
+        return None
+    if setting == "pi+st-warm":
+        return make_addon(LAYOUT_TWO_AREA, "pi+st", addon, model=models["warm"])
+    if setting == "oracle":
+        return make_addon(LAYOUT_TWO_AREA, "pi+st", {**addon, "probe": False},
+                          model=models["oracle"][condition.name])
+    return make_addon(LAYOUT_TWO_AREA, setting, addon if setting == "pi+st" else None)
+
+
+def _event(letter: str, start_s: float) -> Event:
+    spec = {"name": "e", "condition": "II", "duration_s": start_s + 100.0,
+            "events": [{**DISTURBANCES[letter], "start_s": start_s}]}
+    return parse_scenario(spec).events[0]
+
+
+def _open_line(start_s: float) -> Event:
+    spec = {"name": "o", "condition": "II", "duration_s": start_s + 1e6,
+            "events": [{"kind": "open", "branches": ["L7_12b", "L12_8b"],
+                        "start_s": start_s, "duration_s": 1e6}]}
+    return parse_scenario(spec).events[0]
+
+
+@dataclass(frozen=True)
+class Task:
+    """One quiet run and its disturbance branches, or one line-out run; picklable."""
+
+    condition: Condition
+    seed: int
+    setting: str
+    study: AdaptiveStudy
+    open_line: bool = False
+
+
+def run_task(task: Task, models: dict) -> list[dict]:
+    """The rows of one task (runs in a worker process)."""
+    s = task.study
+    ambient = Ambient(seed=task.seed)
+    plant = TwoAreaPlant(task.condition, "pi", s.dt, ambient=ambient) if task.setting == "pi" \
+        else TwoAreaPlant(task.condition, "pi+st", s.dt, ambient=ambient)
+    plant.reset()
+    ctl = _controller(task.setting, task.condition, models, dict(s.addon))
+    base = {"p78_mw": task.condition.p78_mw, "tie_km": task.condition.tie_km,
+            "seed": task.seed, "setting": task.setting}
+    t0 = s.commission_s
+    started = time.perf_counter()
+    if task.open_line:
+        opening = t0 + s.open_after_s
+        fault = _event(s.second_fault, opening + s.second_fault_after_s)
+        plant.schedule((_open_line(opening), fault))
+        end = fault.end_s + s.window_delay_s + s.window_s
+        rec = _Recorder(round(end / s.dt) + 1, s.dt, 0.0)
+        ok = _advance(plant, ctl, end, rec)
+        row = _branch_row(base, f"{OPEN_CASE}{s.second_fault}", s.open_after_s, rec, fault,
+                          ok, s, ctl)
+        row["quiet_std_mw"] = float(np.std(rec.p78[(rec.t >= 1.0) & (rec.t < opening)
+                                                  & (np.arange(rec.t.size) < rec.n)]))
+        row["wall_s"] = time.perf_counter() - started
+        return [row]
+    longest = max(s.quiet_s)
+    rec = _Recorder(round((t0 + longest) / s.dt) + 1, s.dt, 0.0)
+    snapshots = {}
+    alive = True
+    for q in sorted(s.quiet_s):
+        alive = alive and _advance(plant, ctl, t0 + q, rec)
+        snapshots[q] = (plant.snapshot(), copy.deepcopy(ctl))
+    quiet = {"growing": growing(rec.t[: rec.n], rec.p78[: rec.n], t0, longest)
+             if alive else True, "quiet_alive": alive}
+    branch_plant = plant
+    rows = []
+    for q in sorted(s.quiet_s):
+        std = float(np.std(rec.p78[(rec.t >= 1.0) & (rec.t < t0 + q)]))
+        for letter in s.disturbances:
+            state, ctl_state = snapshots[q]
+            branch_plant.restore(state)
+            event = _event(letter, t0 + q)
+            branch_plant.schedule((event,))
+            branch_ctl = copy.deepcopy(ctl_state)
+            end = event.end_s + s.window_delay_s + s.window_s
+            brec = _Recorder(round((end - branch_plant.time) / s.dt) + 2, s.dt,
+                             branch_plant.time)
+            ok = _advance(branch_plant, branch_ctl, end, brec)
+            row = _branch_row(base, letter, q, brec, event, ok, s, branch_ctl)
+            rows.append({**row, "quiet_std_mw": std, **quiet})
+    for row in rows:
+        row["wall_s"] = (time.perf_counter() - started) / len(rows)
+    return rows
+
+
+def _branch_row(base: dict, disturbance: str, q: float, rec: _Recorder, event: Event,
+                ok: bool, s: AdaptiveStudy, ctl) -> dict:
+    t = rec.t[: rec.n]
+    p78 = rec.p78[: rec.n]
+    start = event.end_s + s.window_delay_s
+    row = {**base, "disturbance": disturbance, "quiet_s": q, "synchronous": ok,
+           "rms_mw": None, "damping_ratio": None, "saturated": None}
+    if ok:
+        row["rms_mw"] = _window_rms(t, p78, start, s.window_s)
+        row["damping_ratio"] = _damping(t, p78, start, start + s.window_s)
+        late = t >= event.end_s + 5.0
+        row["saturated"] = float(np.mean(np.abs(rec.u[: rec.n][late]) >= SATURATED))
+    if ctl is not None:
+        row["addon_status"] = ctl.status
+        row["counters"] = ctl.counters
+        freq, damping = ctl.mode
+        row["addon_mode"] = {"freq_hz": freq, "damping_ratio": damping}
+    return row
+
+
+def _worker(args: tuple[Task, dict]) -> list[dict]:
+    return run_task(*args)
+
+
+def conditions(study: AdaptiveStudy) -> tuple[list[Condition], list[dict], dict]:
+    """The grid points whose power flow solves, why the others are left out, and each
+    point's largest real part of the linearised plant's eigenvalues under pi (1/s): at
+    800 km per circuit the series PI's own integrators are unstable (a real mode)."""
+    found, skipped, growth = [], [], {}
+    for p78 in study.p78_mw:
+        for tie in study.tie_km:
+            condition = Condition(f"{p78:g}MW-{tie:g}km", p78, tie)
+            try:
+                plant = TwoAreaPlant(condition, "pi", study.dt)
+            except PowerFlowError as exc:
+                skipped.append({"p78_mw": p78, "tie_km": tie, "reason": str(exc)})
+                continue
+            found.append(condition)
+            eigenvalues = np.linalg.eigvals(jacobian(plant.f, plant.x0))
+            growth[condition.name] = float(eigenvalues.real.max())
+    return found, skipped, growth
+
+
+def oracle_model(condition: Condition, dt: float = 1e-3, probe_s: float = 60.0,
+                 addon: dict | None = None) -> dict:
+    """The add-on's own identifier fitted offline at ``condition``: ``probe_s`` of its probe
+    (+-0.05) on the plant without ambient excitation."""
+    addon = SelfTuningAddon(**{**(addon or {}), "commission_s": probe_s,
+                               "probe_amplitude": 0.05})
+    plant = TwoAreaPlant(condition, "pi+st", dt)
+    plant.reset()
+    _advance(plant, addon, probe_s + 0.1, _Recorder(round(probe_s / dt) + 200, dt, 0.0))
+    return addon.model()
+
+
+def run_study(out: Path, study: AdaptiveStudy = AdaptiveStudy(), workers: int | None = None,
+              progress: bool = True) -> dict:
+    """Run the study into ``out``: adaptive.{json,csv,md} and figures/."""
+    started = time.perf_counter()
+    found, skipped, growth = conditions(study)
+    models = {"warm": warm_model(), "oracle": {}}
+    if "oracle" in study.settings:
+        models["oracle"] = {c.name: oracle_model(c, study.dt, addon=dict(study.addon))
+                            for c in found}
+    tasks = [Task(c, seed, setting, study, open_line) for c in found for seed in study.seeds
+             for setting in study.settings
+             for open_line in ((False, True) if study.open_line else (False,))]
+    # the longest tasks first, so that the workers finish together
+    tasks.sort(key=lambda t: (t.open_line, t.setting == "pi"))
+    rows = _run_tasks(tasks, models, workers, progress)
+    unstable = [(c.p78_mw, c.tie_km) for c in found if growth[c.name] > PI_UNSTABLE]
+    summary = assess(rows, study)
+    summary["excluding_pi_unstable"] = assess(
+        [r for r in rows if (r["p78_mw"], r["tie_km"]) not in unstable], study)
+    summary["excluding_pi_unstable"].pop("cases_table")
+    if study.warm_start_seeds is not None:
+        summary["warm_start"] = warm_start(workers, study.warm_start_seeds)
+    meta = {"study": asdict(study), "conditions": [asdict(c) for c in found],
+            "pi_growth_per_s": growth, "pi_unstable": unstable,
+            "skipped": skipped, "wall_s": time.perf_counter() - started,
+            "runs": len(rows), "workers": workers or os.cpu_count()}
+    out.mkdir(parents=True, exist_ok=True)
+    table = summary.pop("cases_table")
+    (out / "adaptive.json").write_text(json.dumps({"meta": meta, "summary": summary,
+                                                   "cases": table, "rows": rows},
+                                                  indent=2) + "\n")
+    _write_csv(rows, out / "adaptive.csv")
+    (out / "adaptive.md").write_text(markdown(summary, meta, table))
+    figures = write_figures(out, rows, summary, study)
+    return {"summary": summary, "meta": meta, "figures": figures}
+
+
+def _run_tasks(tasks: list[Task], models: dict, workers: int | None,
+               progress: bool) -> list[dict]:
+    from rich.progress import Progress
+
+    workers = max(1, min(workers or os.cpu_count() or 1, len(tasks)))
+    rows: list[dict] = []
+    with Progress(disable=not progress) as bar, ProcessPoolExecutor(
+            max_workers=workers, mp_context=get_context("spawn")) as pool:
+        job = bar.add_task(f"{len(tasks)} runs on {workers} workers", total=len(tasks))
+        futures = [pool.submit(_worker, (task, models)) for task in tasks]
+        for future in as_completed(futures):
+            rows.extend(future.result())
+            bar.advance(job)
+    rows.sort(key=lambda r: (r["p78_mw"], r["tie_km"], r["disturbance"], r["quiet_s"],
+                             r["seed"], SETTINGS.index(r["setting"])))
+    return rows
+
+
+def _median(values: list) -> float | None:
+    values = [v for v in values if v is not None]
+    return float(np.median(values)) if values else None
+
+
+def case_table(rows: list[dict], study: AdaptiveStudy) -> list[dict]:
+    """One row per case (condition, disturbance, quiet time) that counts: each setting's
+    median over seeds of the RMS ratio to pi (same seed), damping, saturated share and
+    excitation cost (quiet std minus pi's)."""
+    by = {}
+    for r in rows:
+        by.setdefault((r["p78_mw"], r["tie_km"], r["disturbance"], r["quiet_s"]), {}) \
+            .setdefault(r["setting"], {})[r["seed"]] = r
+    table = []
+    for (p78, tie, dist, q), settings in sorted(by.items()):
+        pi = settings.get("pi", {})
+        counts = len(pi) == len(study.seeds) and all(
+            r["synchronous"] and r["rms_mw"] for r in pi.values())
+        case = {"p78_mw": p78, "tie_km": tie, "disturbance": dist, "quiet_s": q,
+                "counts": counts}
+        for setting, seeds in settings.items():
+            ratios, costs = [], []
+            for seed, r in seeds.items():
+                ref = pi.get(seed)
+                if ref is None or not ref["rms_mw"]:
+                    continue
+                # a setting that lost synchronism where pi kept it: an infinite ratio
+                ratios.append(r["rms_mw"] / ref["rms_mw"] if r["synchronous"] else math.inf)
+                costs.append(r["quiet_std_mw"] - ref["quiet_std_mw"])
+            case[setting] = {
+                "rms_ratio": _median(ratios),
+                "damping_ratio": _median([r["damping_ratio"] for r in seeds.values()]),
+                "saturated": _median([r["saturated"] for r in seeds.values()]),
+                "excitation_cost_mw": _median(costs),
+                "synchronous": all(r["synchronous"] for r in seeds.values()),
+                "growing": any(r.get("growing", False) for r in seeds.values()),
+            }
+        table.append(case)
+    return table
+
+
+def assess(rows: list[dict], study: AdaptiveStudy) -> dict:
+    """The issue's targets over the cases that count, for pi+st from no model."""
+    table = case_table(rows, study)
+    cases = [c for c in table if c["counts"] and "pi+st" in c]
+
+    def values(setting: str, key: str) -> list[float]:
+        return [c[setting][key] for c in cases if setting in c
+                and c[setting][key] is not None]
+
+    st = values("pi+st", "rms_ratio")
+    summary: dict = {"cases": len(cases), "cases_left_out": len(table) - len(cases),
+                     "cases_table": table}
+    for setting in study.settings:
+        r = values(setting, "rms_ratio") if setting != "pi" else []
+        d = values(setting, "damping_ratio")
+        summary[setting] = {
+            "rms_ratio_median": _median(r), "rms_ratio_max": max(r) if r else None,
+            "damping_median": _median(d),
+            "damping_at_least_10pct_share": float(np.mean([v >= 0.10 for v in d])) if d
+            else None,
+            "saturated_max": max(values(setting, "saturated"), default=None),
+            "excitation_cost_max_mw": max(values(setting, "excitation_cost_mw"),
+                                          default=None),
+            "excitation_cost_median_mw": _median(values(setting, "excitation_cost_mw")),
+            "growing_cases": sum(1 for c in cases if setting in c and c[setting]["growing"]),
+        }
+    if st and "oracle" in study.settings and "pi+st-fixed" in study.settings:
+        weak = [c for c in cases if c["pi+st-fixed"]["rms_ratio"] is not None
+                and c["pi+st-fixed"]["rms_ratio"] >= 0.9]
+        better = [c for c in weak if c["pi+st"]["rms_ratio"] is not None
+                  and c["pi+st"]["rms_ratio"] <= c["pi+st-fixed"]["rms_ratio"] - 0.02]
+        s = summary["pi+st"]
+        o = summary["oracle"]
+        summary["targets"] = {
+            "median_rms_ratio_at_most_0.85": s["rms_ratio_median"] <= 0.85,
+            "rms_ratio_at_most_1.05_everywhere": s["rms_ratio_max"] <= 1.05,
+            "within_0.05_of_oracle_median": abs(s["rms_ratio_median"]
+                                                - o["rms_ratio_median"]) <= 0.05,
+            "fixed_weak_cases": len(weak), "fixed_weak_cases_beaten": len(better),
+            "beats_fixed_in_80pct_of_its_weak_cases": (len(better) >= 0.8 * len(weak)),
+            "damping_10pct_in_80pct": (s["damping_at_least_10pct_share"] or 0.0) >= 0.8,
+            "saturated_below_10pct": (s["saturated_max"] or 0.0) < 0.10,
+            "excitation_cost_at_most_0.5mw": (s["excitation_cost_max_mw"] or 0.0) <= 0.5,
+            "no_growing_oscillation": s["growing_cases"] == 0,
+        }
+    return summary
+
+
+def _write_csv(rows: list[dict], path: Path) -> None:
+    keys = ["p78_mw", "tie_km", "disturbance", "quiet_s", "seed", "setting", "synchronous",
+            "rms_mw", "damping_ratio", "saturated", "quiet_std_mw", "growing", "addon_status",
+            "wall_s"]
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _fmt(value, scale: float = 1.0, digits: int = 3) -> str:
+    return "-" if value is None else f"{scale * value:.{digits}f}"
+
+
+def _summary_lines(summary: dict, settings) -> list[str]:
+    lines = ["| setting | RMS ratio median | max | damping median (%) | damping >= 10 % | "
+             "saturated max | excitation cost max / median (MW) | growing |",
+             "|---|---|---|---|---|---|---|---|"]
+    for setting in settings:
+        v = summary[setting]
+        lines.append(f"| {setting} | {_fmt(v['rms_ratio_median'])} | {_fmt(v['rms_ratio_max'])} "
+                     f"| {_fmt(v['damping_median'], 100, 1)} | "
+                     f"{_fmt(v['damping_at_least_10pct_share'], 100, 0)} % | "
+                     f"{_fmt(v['saturated_max'], 100, 1)} % | "
+                     f"{_fmt(v['excitation_cost_max_mw'], 1, 2)} / "
+                     f"{_fmt(v['excitation_cost_median_mw'], 1, 2)} | {v['growing_cases']} |")
+    if "targets" in summary:
+        lines += ["", "Targets (pi+st from no model):", ""]
+        lines += [f"- {k.replace('_', ' ')}: **{v}**" for k, v in summary["targets"].items()]
+    return lines
+
+
+def _breakdown(table: list[dict], key: str, settings) -> list[str]:
+    """Median RMS ratio per value of ``key`` (disturbance or quiet time), per setting."""
+    values = sorted({c[key] for c in table}, key=lambda v: (isinstance(v, str), v))
+    lines = [f"| {key} | " + " | ".join(s for s in settings if s != "pi") + " |",
+             "|---|" + "---|" * (len(settings) - 1)]
+    for value in values:
+        cells = []
+        for setting in settings:
+            if setting == "pi":
+                continue
+            r = [c[setting]["rms_ratio"] for c in table if c[key] == value and setting in c
+                 and c[setting]["rms_ratio"] is not None]
+            cells.append(_fmt(_median(r)))
+        lines.append(f"| {value} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def markdown(summary: dict, meta: dict, table: list[dict]) -> str:
+    s = meta["study"]
+    quiet = ", ".join(f"{q:g}" for q in s["quiet_s"])
+    seeds = ", ".join(str(x) for x in s["seeds"])
+    no_flow = ", ".join(f"{x['p78_mw']:g} MW / {x['tie_km']:g} km" for x in meta["skipped"])
+    unstable = ", ".join(f"{p:g} MW / {t:g} km (+{meta['pi_growth_per_s'][f'{p:g}MW-{t:g}km']:.2f}"
+                         f" 1/s)" for p, t in meta["pi_unstable"])
+    counted = [c for c in table if c["counts"]]
+    lines = ["# The self-tuning add-on over the operating range", "",
+             f"{summary['cases']} cases ({len(meta['conditions'])} conditions x disturbances "
+             f"{', '.join(s['disturbances'])} x quiet times {quiet} s after commissioning"
+             f"{' + line-out cases' if s['open_line'] else ''}), seeds {seeds} (a case: the "
+             f"median over seeds); {meta['runs']} runs in {meta['wall_s'] / 60:.1f} min on "
+             f"{meta['workers']} workers. Left out: {summary['cases_left_out']} cases where "
+             f"pi lost synchronism; grid points without a power flow: {no_flow or 'none'}.",
+             "", "## Every case that counts", "", *_summary_lines(summary, s["settings"]),
+             "", f"## Without the grid points where pi itself is unstable "
+             f"({unstable or 'none'})", "",
+             *_summary_lines(summary["excluding_pi_unstable"], s["settings"]),
+             "", "## Median RMS ratio by disturbance", "",
+             *_breakdown(counted, "disturbance", s["settings"]),
+             "", "## Median RMS ratio by quiet time before the disturbance", "",
+             *_breakdown(counted, "quiet_s", s["settings"])]
+    if "warm_start" in summary:
+        w = summary["warm_start"]
+        lines += ["", "## Warm start: I-A with the fault after 1, 5, 20 and 60 s", "",
+                  "| | " + " | ".join(f"{f:g} s" for f in WARM_FAULT_S) + " | spread |",
+                  "|---|" + "---|" * (len(WARM_FAULT_S) + 1)]
+        for key, ratios in w["rms_ratio"].items():
+            lines.append(f"| RMS ratio, {key} | " + " | ".join(
+                f"{ratios[f]:.3f}" for f in WARM_FAULT_S) + f" | {w['spread'][key]:.3f} |")
+        lines += ["", f"Within 0.1 of each other: **{w['within_0.1']}**"]
+    return "\n".join(lines) + "\n"
+
+
+def _grid(table: list[dict], study: AdaptiveStudy, setting: str, key: str, scale: float
+          ) -> np.ndarray:
+    """The median of ``key`` over every case at each P78 x tie grid point (NaN: none)."""
+    grid = np.full((len(study.p78_mw), len(study.tie_km)), np.nan)
+    for i, p78 in enumerate(study.p78_mw):
+        for j, tie in enumerate(study.tie_km):
+            v = [c[setting][key] for c in table if c["p78_mw"] == p78 and c["tie_km"] == tie
+                 and setting in c and c[setting][key] is not None
+                 and math.isfinite(c[setting][key])]
+            if v:
+                grid[i, j] = scale * float(np.median(v))
+    return grid
+
+
+def write_figures(out: Path, rows: list[dict], summary: dict, study: AdaptiveStudy
+                  ) -> list[Path]:
+    """RMS ratio and damping over the P78 x tie grid, one panel per setting (medians over
+    every case at the grid point)."""
+    plt = pyplot()
+    folder = out / "figures"
+    folder.mkdir(parents=True, exist_ok=True)
+    table = [c for c in case_table(rows, study) if c["counts"]]
+    written = []
+    for key, label, scale in (("rms_ratio", "P78 RMS ratio to pi", 1.0),
+                              ("damping_ratio", "inter-area damping (%)", 100.0)):
+        settings = [s for s in study.settings if not (s == "pi" and key == "rms_ratio")]
+        grids = [_grid(table, study, setting, key, scale) for setting in settings]
+        finite = np.concatenate([g[np.isfinite(g)] for g in grids] + [np.zeros(0)])
+        # one colour scale for every panel, so that the settings compare at a glance
+        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+        fig, axes = plt.subplots(1, len(settings), figsize=(3.0 * len(settings) + 1.0, 3.4),
+                                 squeeze=False, layout="constrained")
+        for ax, setting, grid in zip(axes[0], settings, grids, strict=True):
+            image = ax.imshow(grid, origin="lower", cmap="viridis", aspect="auto", vmin=lo,
+                              vmax=hi)
+            for i in range(grid.shape[0]):
+                for j in range(grid.shape[1]):
+                    if np.isfinite(grid[i, j]):
+                        light = (grid[i, j] - lo) > 0.6 * (hi - lo)
+                        ax.text(j, i, f"{grid[i, j]:.2f}" if scale == 1.0 else
+                                f"{grid[i, j]:.0f}", ha="center", va="center", fontsize=8,
+                                color="black" if light else "white")
+            ax.set_xticks(range(len(study.tie_km)), [f"{t:g}" for t in study.tie_km])
+            ax.set_yticks(range(len(study.p78_mw)), [f"{p:g}" for p in study.p78_mw])
+            ax.set_xlabel("tie km (per circuit)")
+            ax.set_title(setting, fontsize=9)
+        axes[0][0].set_ylabel("P78 (MW)")
+        fig.colorbar(image, ax=list(axes[0]), shrink=0.8)
+        fig.suptitle(label)
+        path = folder / f"adaptive-{key.replace('_', '-')}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+WARM_FAULT_S = (1.0, 5.0, 20.0, 60.0)
+"""The warm-start check: I-A with its fault after this much quiet operation."""
+
+
+def _warm_run(args: tuple[float, int | None, str, dict]) -> dict:
+    fault_s, seed, setting, models = args
+    spec = {"name": f"I-A@{fault_s:g}", "condition": "I",
+            "duration_s": fault_s + 4 / 60 + 0.5 + 20.0 + 0.01,
+            "events": [{**DISTURBANCES["A"], "start_s": fault_s}]}
+    if seed is not None:
+        spec["ambient"] = {"seed": seed}
+    scenario = parse_scenario(spec)
+    plant = TwoAreaPlant(scenario.condition, "pi+st" if setting != "pi" else "pi",
+                         events=scenario.events, ambient=scenario.ambient)
+    plant.reset()
+    ctl = None if setting == "pi" else make_addon(LAYOUT_TWO_AREA, "pi+st",
+                                                  model=models["warm"])
+    rec = _Recorder(round(scenario.duration_s / plant.dt) + 1, plant.dt, 0.0)
+    ok = _advance(plant, ctl, scenario.duration_s - 0.005, rec)
+    start = scenario.events[0].end_s + 0.5
+    return {"fault_s": fault_s, "seed": seed, "setting": setting, "synchronous": ok,
+            "rms_mw": _window_rms(rec.t[: rec.n], rec.p78[: rec.n], start, 20.0) if ok
+            else None}
+
+
+def warm_start(workers: int | None = None, seeds: tuple[int, ...] = (1, 2, 3)) -> dict:
+    """pi+st started warm (the packaged condition-II commissioning) on I-A with the fault at
+    1, 5, 20 and 60 s, without ambient excitation (the paper's run) and with it (median over
+    ``seeds``): the RMS ratio to pi must not depend on how long the add-on waited."""
+    models = {"warm": warm_model()}
+    jobs = [(f, seed, setting, models) for f in WARM_FAULT_S for seed in (None, *seeds)
+            for setting in ("pi", "pi+st")]
+    with ProcessPoolExecutor(max_workers=workers or os.cpu_count(),
+                             mp_context=get_context("spawn")) as pool:
+        rows = list(pool.map(_warm_run, jobs))
+    by = {(r["fault_s"], r["seed"], r["setting"]): r["rms_mw"] for r in rows}
+    ratios = {"no ambient": {}, "ambient": {}}
+    for f in WARM_FAULT_S:
+        ratios["no ambient"][f] = by[(f, None, "pi+st")] / by[(f, None, "pi")]
+        ratios["ambient"][f] = float(np.median([by[(f, s, "pi+st")] / by[(f, s, "pi")]
+                                                for s in seeds]))
+    spread = {k: max(v.values()) - min(v.values()) for k, v in ratios.items()}
+    return {"rms_ratio": ratios, "spread": spread,
+            "within_0.1": all(v <= 0.1 for v in spread.values()), "rows": rows}
+
+
+def reduced(study: AdaptiveStudy = AdaptiveStudy()) -> AdaptiveStudy:
+    """The bench's version: two conditions, one disturbance, two quiet times, one seed."""
+    return replace(study, p78_mw=(210.0, 300.0), tie_km=(400.0,), disturbances=("A",),
+                   quiet_s=(1.0, 20.0), seeds=(1,), open_line=False, warm_start_seeds=(1,))
