@@ -4,7 +4,9 @@ and damps the inter-area mode by a pole-shift law re-designed every sample
 
 One 20 ms sample of ``addon_step`` (a numba kernel over the arrays of ``AddonState``):
 
-1. The P78 deviation is conditioned (washout 3 s, low-pass 1.5 Hz) as in every add-on here.
+1. The P78 deviation is conditioned (washout 3 s, low-pass 1.5 Hz) as in every add-on here;
+   a step far beyond the signal's sample-to-sample motion (a fault applied) is held until
+   the signal comes back more than halfway (the fault cleared), at most ``jump_max_s``.
 2. Every ``decimation`` samples (100 ms) the identifier, recursive least squares of an
    ARX(n, n) model with a constant forgetting factor and a bounded covariance (trace at most
    ``trace_max``: no wind-up in quiet operation), takes one step on the decimated signal and
@@ -96,6 +98,12 @@ SCALARS = np.dtype([
     ("v_base", np.float64),         # the identifier's validity when its model went in
     ("mode_p", np.complex128), ("mode_r", np.complex128),  # service mode at 20 ms
     ("cond", np.float64),
+    ("x_held", np.float64),         # the last input sample the law accepted
+    ("x_last", np.float64),         # the last input sample
+    ("jump_size", np.float64),      # the step that began the present hold
+    ("jump_ms", np.float64),        # running mean square of accepted sample-to-sample steps
+    ("jump_run", np.int64),         # samples held in the present jump
+    ("jumps", np.int64),            # jumps held (a fault's application or clearing)
 ])
 
 
@@ -116,7 +124,8 @@ PARAMS = np.dtype([
     ("reidentify_ratio", np.float64), ("reidentify_shift", np.float64),
     ("reidentify_floor", np.float64), ("reidentify_hold", np.int64),
     ("reidentify_p", np.float64), ("accept_validity", np.float64), ("min_damping", np.float64),
-    ("cond_max", np.float64),
+    ("cond_max", np.float64), ("jump_ratio", np.float64), ("jump_floor", np.float64),
+    ("jump_max", np.int64), ("jump_weight", np.float64),
 ])
 
 
@@ -435,6 +444,25 @@ def addon_step(params: np.ndarray, st: AddonState, y: float, y_ref: float, u_app
         sc.reported = REJECTED
         return sc.u
     x = y - y_ref
+    # a step far beyond the plant's sample-to-sample motion is a fault applied or cleared,
+    # not an oscillation: the input is held over it (at most jump_max samples)
+    dx = x - sc.x_last
+    sc.x_last = x
+    jump = sc.t > 0 and dx * dx > max(par.jump_ratio ** 2 * sc.jump_ms, par.jump_floor ** 2)
+    away = x - sc.x_held
+    if sc.jump_run == 0 and jump:  # a fault applied (or a line opened): hold
+        sc.jumps += 1
+        sc.jump_run = 1
+        sc.jump_size = abs(dx)
+        x = sc.x_held
+    elif sc.jump_run > 0 and abs(away) > 0.5 * sc.jump_size and sc.jump_run < par.jump_max:
+        sc.jump_run += 1
+        x = sc.x_held
+    else:  # back more than halfway (the fault cleared), or the longest hold: taken again
+        if sc.jump_run == 0 and sc.t > 0:
+            sc.jump_ms += par.jump_weight * (dx * dx - sc.jump_ms)
+        sc.jump_run = 0
+        sc.x_held = x
     yf = par.f_b0 * x + sc.f_z1
     sc.f_z1 = par.f_b1 * x - par.f_a1 * yf + sc.f_z2
     sc.f_z2 = par.f_b2 * x - par.f_a2 * yf
@@ -551,6 +579,14 @@ class AddonConfig:
     """Validity a model must reach on natural excitation to go into service unprobed."""
     min_damping: float = -0.05
     cond_max: float = 1e12
+    jump_ratio: float = 10.0
+    """A step from one sample to the next beyond this many times the running RMS of such steps
+    (and beyond ``jump_floor``, pu) is a fault applied: the law's input is held at the value
+    before it until the signal is back more than halfway (the fault cleared), at most
+    ``jump_max_s``."""
+    jump_floor: float = 0.05
+    jump_max_s: float = 0.2
+    jump_tau_s: float = 2.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -607,6 +643,10 @@ class AddonConfig:
             ("reidentify_p", self.reidentify_p >= 0.0, "must be >= 0"),
             ("accept_validity", self.accept_validity > 0.0, "must be positive"),
             ("cond_max", self.cond_max > 1.0, "must exceed 1"),
+            ("jump_ratio", self.jump_ratio > 0.0, "must be positive"),
+            ("jump_floor", self.jump_floor >= 0.0, "must be >= 0"),
+            ("jump_max_s", self.jump_max_s >= 0.0, "must be >= 0"),
+            ("jump_tau_s", self.jump_tau_s > 0.0, "must be positive"),
         )
         for name, ok, message in checks:
             if not ok:
@@ -640,7 +680,10 @@ class AddonConfig:
             reidentify_floor=self.reidentify_floor,
             reidentify_hold=max(1, round(self.reidentify_hold_s / update)),
             reidentify_p=self.reidentify_p, accept_validity=self.accept_validity,
-            min_damping=self.min_damping, cond_max=self.cond_max))
+            min_damping=self.min_damping, cond_max=self.cond_max,
+            jump_ratio=self.jump_ratio, jump_floor=self.jump_floor,
+            jump_max=round(self.jump_max_s / self.ts),
+            jump_weight=min(1.0, self.ts / self.jump_tau_s)))
 
 
 def _record(dtype: np.dtype, values: dict) -> np.ndarray:
@@ -800,7 +843,7 @@ class SelfTuningAddon:
     @property
     def counters(self) -> dict[str, int]:
         return {name: int(self._sc(name)) for name in (
-            "t", "commissions", "reidentifications", "frozen_updates",
+            "t", "commissions", "reidentifications", "frozen_updates", "jumps",
             "rejected", "limited", "effort_cuts", "updates", "covariance_resets")}
 
     # --- the model as a file -------------------------------------------------------------

@@ -237,6 +237,36 @@ def test_it_reidentifies_when_the_plant_changes():
     assert run["status"][-1] == "in service"
 
 
+def test_a_faults_step_is_held_from_the_law_an_oscillation_is_not(commissioned):
+    """A fault applied for 3 samples: the law sees the sample before it instead (its output
+    equals that of a twin fed the held value); a large smooth swing is never held; a lasting
+    step (a new operating point) is taken after jump_max_s."""
+    model = commissioned[0].model()
+    swing = 0.6 * np.sin(2 * np.pi * 0.45 * TS * np.arange(500))
+    pulse = swing.copy()
+    pulse[300:303] -= 1.2
+    held = swing.copy()
+    held[300:303] = swing[299]
+    outputs = {}
+    for name, ys in (("swing", swing), ("pulse", pulse), ("held", held)):
+        addon = SelfTuningAddon(model=model)
+        outputs[name] = np.array([addon.step(y, 0.0) for y in ys])
+        outputs[name + " jumps"] = addon.counters["jumps"]
+    assert outputs["swing jumps"] == outputs["held jumps"] == 0
+    assert outputs["pulse jumps"] == 1
+    assert np.array_equal(outputs["pulse"], outputs["held"])
+    step = swing.copy()
+    step[300:] += 1.2
+    addon = SelfTuningAddon(model=model)
+    u = np.array([addon.step(y, 0.0) for y in step])
+    n_hold = round(addon.config.jump_max_s / TS)
+    twin = SelfTuningAddon(model=model)
+    u_twin = [twin.step(y, 0.0) for y in np.r_[swing[:300], np.full(n_hold, swing[299])]]
+    assert np.array_equal(u[:300 + n_hold], u_twin)
+    assert addon._sc("x_held") == step[-1]  # taken: the law follows the new level
+    assert addon.counters["jumps"] == 1
+
+
 def test_covariance_stays_bounded_in_quiet_operation(commissioned):
     addon, _ = commissioned
     for _ in range(30_000):  # ten minutes of nothing at all
