@@ -717,7 +717,7 @@ def allocate_state(config: AddonConfig) -> AddonState:
 
 @njit(cache=True, nogil=True)
 def _load_service(params: np.ndarray, st: AddonState, v_base: float) -> bool:
-    if not _put_in_service(params[0], st, st.theta_s.copy()):
+    if not _put_in_service(params[0], st, st.theta_s):  # in place: reads what it writes
         return False
     _commissioned(st.sc[0], v_base)
     st.sc[0].commissions = 0

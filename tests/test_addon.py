@@ -9,6 +9,8 @@ import pytest
 from conftest import closed_loop_polynomial, match_roots
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numba import njit
+from numba.core.runtime import _nrt_python, rtsys
 from scipy.linalg import expm
 
 from bridge.wire import CONTROL_STATUS
@@ -17,6 +19,7 @@ from controller.addon import (
     ModelError,
     SelfTuningAddon,
     _alpha_within_limit,
+    addon_step,
     load_model,
     save_model,
 )
@@ -349,3 +352,36 @@ def test_state_codes_are_the_wire_contracts():
 def test_bad_parameters_are_clear_errors(kwargs, message):
     with pytest.raises(ValueError, match=message):
         AddonConfig(**kwargs)
+
+
+@njit
+def _samples(params, state, ys):
+    u = 0.0
+    for k in range(ys.shape[0]):
+        u = addon_step(params, state, ys[k], 0.0, u, True)
+    return u
+
+
+def test_the_kernel_does_not_allocate():
+    """The NRT allocation count of 1 sample and of 6000 more (probing, commissioning, the law
+    in service, a fault held) inside one compiled loop is the same (tests/test_two_area.py
+    shows the count catches a kernel that allocates)."""
+    addon = SelfTuningAddon()
+    rng = np.random.default_rng(1)
+    ys = (0.02 * np.sin(2 * math.pi * 0.45 * TS * np.arange(6001))
+          + 0.005 * rng.standard_normal(6001))
+    ys[4000:4003] -= 1.2
+    _samples(addon._par, addon._st, ys[:1])
+    addon.reset()
+    _nrt_python.memsys_enable_stats()
+    try:
+        before = rtsys.get_allocation_stats().alloc
+        _samples(addon._par, addon._st, ys[:1])
+        one = rtsys.get_allocation_stats().alloc - before
+        before = rtsys.get_allocation_stats().alloc
+        _samples(addon._par, addon._st, ys[1:])
+        many = rtsys.get_allocation_stats().alloc - before
+    finally:
+        _nrt_python.memsys_disable_stats()
+    assert many == one
+    assert addon.status == "in service" and addon.counters["jumps"] == 1
