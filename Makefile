@@ -18,6 +18,7 @@ venv: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/mypy
 
 # What some tests need from the system, installed when this machine can (root with apt-get):
 # a Vulkan driver for headless screenshots (Mesa's llvmpipe renders on the CPU; tests/test_view)
@@ -46,4 +47,4 @@ soak: $(STAMP)
 	$(BIN)/upfc-hil bench --no-jit --repeats 1 --soak 1800 --out runs/bench/soak.json
 
 clean:
-	rm -rf $(VENV) .numba_cache runs .pytest_cache
+	rm -rf $(VENV) .numba_cache runs .pytest_cache .mypy_cache

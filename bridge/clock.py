@@ -1,8 +1,10 @@
-"""The pacing clock: absolute deadlines on the monotonic clock, sleep then a busy-wait tail.
+"""The pacing clock: absolute deadlines on the monotonic clock, one long sleep, then a tail.
 
 Absolute deadlines (t0 + k period) do not drift the way "sleep(period)" does. ``time.sleep``
-wakes up late by tens of microseconds to milliseconds here (PLATFORM-NOTES), so the clock
-sleeps until ``spin_s`` before the deadline and busy-waits the rest.
+wakes up late by tens of microseconds to milliseconds here (docs/MEASUREMENTS.md), so the clock
+sleeps until ``spin_s`` before the deadline and waits out the tail in short sleeps
+(``_YIELD_SLEEP_S``, which hand the GIL to Zenoh's threads) while more than ``_YIELD_ABOVE_NS``
+remain, busy-waiting only the last of it.
 """
 
 import gc

@@ -1,4 +1,6 @@
-"""What both processes need around their loops: stop signals, newest-frame slots, peers.
+"""What both processes need around their loops: the paced-process lifecycle (options, real-time
+set-up, session guard, stats and recording), stop signals, newest-frame slots, peers, and the
+plant's watchdog and stale-period count.
 
 Zenoh callbacks run on Zenoh's threads: they only decode, validate and store a reference (or
 queue it); they never block and never call Zenoh. The paced loop reads the newest reference.
@@ -8,14 +10,20 @@ import queue
 import signal
 import threading
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Generic, TypeVar
 
 import zenoh
 
+from bridge.clock import prepare_loop, realtime_setup
+from bridge.entities import legends
 from bridge.session import SessionOptions, open_session
-from bridge.stats import OutputError
+from bridge.stats import MissCounter, OutputError, Timings, format_table, write_json
 from bridge.telemetry import Telemetry
-from bridge.wire import FLAG_SAMPLE, Frame, FrameDecoder
+from bridge.wire import FLAG_SAMPLE, Frame, FrameDecoder, Keys
 
 
 class StopFlag:
@@ -223,3 +231,164 @@ def guarded(role: str, options: SessionOptions, body: Callable[[zenoh.Session], 
                 if closer.is_alive():
                     print(f"{role}: the Zenoh session did not close within "
                           f"{CLOSE_TIMEOUT_S:g} s; exiting anyway", flush=True)
+
+
+class Watchdog:
+    """Trips when no valid control came for ``periods`` controller periods of ``ts``, once the
+    first one armed it; the next valid control clears it. ``trips`` counts the trips."""
+
+    def __init__(self, periods: int, ts: float) -> None:
+        self.periods = periods
+        self._timeout_ns = periods * ts * 1e9
+        self._fed_ns: int | None = None
+        self.tripped = False
+        self.trips = 0
+
+    def feed(self, now_ns: int) -> bool:
+        """A valid control at ``now_ns`` (the first arms the watchdog); True if it clears a
+        trip."""
+        self._fed_ns = now_ns
+        cleared, self.tripped = self.tripped, False
+        return cleared
+
+    def expired(self, now_ns: int) -> bool:
+        """True at the instant it trips: armed, not tripped, and the last control too old."""
+        if self._fed_ns is None or self.tripped or now_ns - self._fed_ns <= self._timeout_ns:
+            return False
+        self.tripped = True
+        self.trips += 1
+        return True
+
+
+class StalePeriods:
+    """Counts the controller periods (``every`` plant steps each) that brought no fresh
+    control."""
+
+    def __init__(self, every: int) -> None:
+        self._every = every
+        self.count = 0
+        self._ends_at = every
+        self._fresh = False
+
+    def fresh(self) -> None:
+        """A fresh control arrived in this period."""
+        self._fresh = True
+
+    def ended(self, k: int) -> bool:
+        """At step ``k``: True when a period just ended (counted if it brought nothing)."""
+        if k < self._ends_at:
+            return False
+        self.count += not self._fresh
+        self._fresh = False
+        self._ends_at += self._every
+        return True
+
+
+@dataclass(kw_only=True)
+class ProcessOptions:
+    """What both paced processes take. A field with a command-line flag is named as the flag's
+    argparse dest: the command line builds the options field by field."""
+
+    out: Path
+    prefix: str
+    run_id: str
+    session: SessionOptions
+    mode: str = "realtime"
+    wait_peer: float = 20.0
+    """Seconds to wait for the peer (and, in lockstep, for each answer)."""
+    rt_priority: int | None = None
+    cpu: int | None = None
+    mlock: bool = False
+    viewer: str | None = None
+    """Also stream the recording to a live Rerun viewer at this gRPC URL."""
+
+
+OptionsT = TypeVar("OptionsT", bound=ProcessOptions)
+"""A process's own options (``PacedProcess[EmulatorOptions]``)."""
+
+
+class PacedProcess(ABC, Generic[OptionsT]):
+    """The lifecycle both processes share around their own session body (``_session``) and
+    stats (``summary``): ``run`` opens the recording, locks memory and runs the body in the
+    session guard, then ``finish``; ``_go_realtime`` takes SCHED_FIFO and pinning right before
+    the loop. What the kernel refused is collected in ``warnings`` (the stats file's
+    ``realtime_warnings``); the options (of type ``OptionsT``) are never changed."""
+
+    role = ""
+    """Names the process's files, messages and recording (``bridge.entities``)."""
+    telemetry: Telemetry
+    writer: ProgressWriter
+    """Both made by ``open_outputs``."""
+
+    def __init__(self, options: OptionsT, timing: Timings) -> None:
+        self.options = options
+        self.keys = Keys(options.prefix)
+        self.stop = StopFlag()
+        self.timing = timing
+        self.deadline = MissCounter()
+        self.warnings: list[str] = []
+        self.started_ns = 0
+        """When the paced loop began (0: not yet)."""
+
+    @property
+    def stats_path(self) -> Path:
+        return self.options.out / f"{self.role}-stats.json"
+
+    def run(self) -> int:
+        """The whole run; the exit code (``guarded``)."""
+        self.open_outputs()
+        # mlockall first (it takes seconds), SCHED_FIFO and pinning just before the loop:
+        # Zenoh's threads, started in between, keep the normal policy and every CPU
+        self.warnings += realtime_setup(None, None, self.options.mlock)
+        return guarded(self.role, self.options.session, self._session, self.finish)
+
+    def open_outputs(self) -> None:
+        """The run folder, the recording (its lines named from the entity table) and the
+        once-a-second writer."""
+        o = self.options
+        o.out.mkdir(parents=True, exist_ok=True)
+        self.telemetry = Telemetry(o.out / f"{self.role}.rrd", o.run_id, viewer=o.viewer,
+                                   names=self._legends())
+        self.writer = ProgressWriter(self.telemetry, self._write_progress)
+
+    def _legends(self) -> dict[str, list[str]]:
+        return legends(self.role)
+
+    @abstractmethod
+    def _session(self, session: zenoh.Session) -> None:
+        """The run inside the open session: peers, the paced loop, the goodbye."""
+
+    def _go_realtime(self) -> None:
+        """Right before the paced loop: SCHED_FIFO and pinning as asked, the warnings of
+        everything refused, the loop's GC and GIL preparation."""
+        o = self.options
+        self.warnings += realtime_setup(o.rt_priority, o.cpu, False)
+        for w in self.warnings:
+            print(f"{self.role}: warning: {w}", flush=True)
+        prepare_loop()
+
+    def wall_s(self, now_ns: int) -> float:
+        """Wall-clock seconds since the loop began (0 before)."""
+        return (now_ns - self.started_ns) / 1e9 if self.started_ns else 0.0
+
+    @abstractmethod
+    def summary(self, timing: bool = True) -> dict:
+        """The stats file's content; ``timing=False`` (the in-run updates) skips percentiles."""
+
+    def _write_progress(self) -> None:
+        # counters only: percentiles of the whole run cost milliseconds, fine once at the end
+        write_json(self.stats_path, self.summary(timing=False))
+
+    def _write_results(self) -> None:
+        """An optional hook: the process's own result files, after the stats (none by
+        default)."""
+
+    def finish(self) -> None:
+        """Stats, results and recording: always, whatever stopped the run."""
+        summary = self.summary()
+        try:
+            write_json(self.stats_path, summary)
+            self._write_results()
+        finally:
+            self.telemetry.close()
+        print(format_table({self.role: summary}), flush=True)

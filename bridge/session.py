@@ -1,4 +1,5 @@
-"""Zenoh session setup in one place (PLATFORM-NOTES: the keys that work on this machine).
+"""Zenoh session setup in one place (the keys measured to work on this machine:
+docs/ARCHITECTURE.md, Sessions).
 
 Peer mode with explicit TCP endpoints on loopback and multicast scouting off by default;
 ``--connect/--listen`` for other hosts, ``--zenoh-mode client`` to a router, a json5 file for

@@ -7,6 +7,7 @@ process stopped at any moment leaves either the previous file or a complete new 
 
 import json
 import os
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -36,12 +37,23 @@ class Series:
         v = self.values()
         if v.size == 0:
             return {"count": 0}
-        out = {"count": self.count, "mean_us": float(v.mean()), "max_us": float(v.max())}
+        out: dict[str, object] = {"count": self.count, "mean_us": float(v.mean()),
+                                  "max_us": float(v.max())}
         for p in PERCENTILES:
             out[f"p{p:g}_us"] = float(np.percentile(v, p))
         hist, _ = np.histogram(np.clip(v, 0, HISTOGRAM_EDGES_US[-1] - 1), HISTOGRAM_EDGES_US)
         out["histogram_us"] = {"edges": list(HISTOGRAM_EDGES_US), "counts": hist.tolist()}
         return out
+
+
+class Timings(dict[str, Series]):
+    """A process's timing series, keyed by their names in the stats file."""
+
+    def __init__(self, capacity: int, names: Iterable[str]) -> None:
+        super().__init__((name, Series(capacity)) for name in names)
+
+    def summary(self) -> dict:
+        return {name: series.summary() for name, series in self.items()}
 
 
 class MissCounter:

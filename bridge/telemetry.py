@@ -13,41 +13,24 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from bridge.entities import ENTITIES
 from bridge.stats import OutputError
 
 APPLICATION_ID = "upfc-hil"
 PLANT_TIME = "plant_time"
 WALL_TIME = "wall_time"
+VIEWS_PER_ROW = 2
 
 
 def default_blueprint() -> rrb.Blueprint:
-    """Plant output (tie-line power), the control, alpha, identified parameters, the law's
-    mode and its validity, voltages, timing (the events, add-on states among them, are in the
-    viewer's log of each recording)."""
-    return rrb.Blueprint(
-        rrb.Vertical(
-            rrb.Horizontal(
-                rrb.TimeSeriesView(origin="/plant/output",
-                                   name="Plant output (tie-line power MW, or SISO y)"),
-                rrb.TimeSeriesView(origin="/plant/m_se", name="m_se and the add-on u"),
-            ),
-            rrb.Horizontal(
-                rrb.TimeSeriesView(origin="/controller/alpha", name="Pole-shift factor alpha"),
-                rrb.TimeSeriesView(origin="/controller/theta", name="Identified parameters"),
-            ),
-            rrb.Horizontal(
-                rrb.TimeSeriesView(origin="/controller/mode",
-                                   name="The law's mode: frequency (Hz), damping (%)"),
-                rrb.TimeSeriesView(origin="/controller/validity",
-                                   name="Model validity (prediction error / signal)"),
-            ),
-            rrb.Horizontal(
-                rrb.TimeSeriesView(origin="/plant/voltages", name="V7 and V_dc (pu)"),
-                rrb.TimeSeriesView(origin="/timing", name="Timing (us)"),
-            ),
-        ),
-        collapse_panels=True,
-    )
+    """One view per entity of the table (``bridge.entities``), in its order, VIEWS_PER_ROW to a
+    row: a time series of each scalar entity, the text log of each process's events."""
+    views = [rrb.TextLogView(origin=f"/{e.path}", name=e.title) if e.text
+             else rrb.TimeSeriesView(origin=f"/{e.path}", name=e.title)
+             for e in ENTITIES.values()]
+    rows = [rrb.Horizontal(*views[i : i + VIEWS_PER_ROW])
+            for i in range(0, len(views), VIEWS_PER_ROW)]
+    return rrb.Blueprint(rrb.Vertical(*rows), collapse_panels=True)
 
 
 CLOSE_TIMEOUT_S = 5.0
@@ -76,7 +59,8 @@ class Telemetry:
             self.label(entity, labels)
 
     def label(self, entity: str, labels: Sequence[str]) -> None:
-        """Name the lines of ``entity`` in the viewer's legend (also once the run has begun)."""
+        """Name the lines of ``entity`` in the viewer's legend (also once the run has begun:
+        lines known only then, such as the identified parameters)."""
         self.stream.log(entity, rr.SeriesLines(names=list(labels)), static=True)
 
     def add(self, entity: str, plant_s: float, wall_s: float, values) -> None:

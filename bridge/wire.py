@@ -12,6 +12,9 @@ sender's monotonic send time u64 (ns)``. Payloads:
   ``CONTROL_STATUS``: the add-on's state at that sample);
 - event: ``code u32 | pad u32 | value f64``.
 
+Both sides also share the controller's sample time ``SAMPLE_TIME_S``: the plant flags the
+measurements of those instants, and counts its watchdog and lockstep in those periods.
+
 Nothing reaches a kernel unchecked: ``FrameDecoder`` checks size, magic, version, kind,
 finiteness, magnitude and sequence order, and counts every rejection by its reason.
 """
@@ -33,6 +36,10 @@ MAX_VALUES = 64
 VALUE_LIMIT = 1e6
 """|value| above this is rejected as out of range (no plant signal here is near it)."""
 
+SAMPLE_TIME_S = 0.02
+"""The controller's sample time Ts (the paper's 20 ms): the period of the measurements flagged
+FLAG_SAMPLE, and the unit of the plant's watchdog and lockstep."""
+
 FLAG_SAMPLE = 1
 """Measurement flag: taken at a controller sample instant (the one the plant waits on)."""
 
@@ -49,8 +56,8 @@ EVENT_NAMES = {EVENT_START: "start", EVENT_STOP: "stop", EVENT_WATCHDOG_TRIP: "w
 
 ADDON_VARIANTS = ("pi+st", "pi+st-fixed", "pi+st-spec")
 """The two-area plant's add-on settings, a name both processes know: the self-tuning add-on,
-the fixed add-on of the first round, the paper's algorithm as SPEC-ST specifies it. To the
-plant all three are pi+st (PI plus the add-on input u)."""
+the fixed add-on of the first round, the paper's algorithm as docs/CONTROLLER-SPEC.md
+specifies it. To the plant all three are pi+st (PI plus the add-on input u)."""
 
 CONTROL_STATUS = ("warmup", "active", "singular", "rejected", "waiting", "probing",
                   "in service", "frozen", "reidentifying")

@@ -1,7 +1,7 @@
 """Constrained recursive least squares (CRLS) identifier of an ARMA(na, nb) model.
 
-SPEC-ST section 5: RLS with the varying forgetting factor of eq. (8d) and the paper's
-constraint beta(t) of eqs. (9)-(10) on the parameter step. Pure kernels over caller-owned
+docs/CONTROLLER-SPEC.md section 5: RLS with the varying forgetting factor of eq. (8d) and the
+paper's constraint beta(t) of eqs. (9)-(10) on the parameter step. Pure kernels over caller-owned
 arrays; the only state is theta, P and the forgetting factor.
 """
 

@@ -1,4 +1,4 @@
-"""Self-optimising pole-shift (PS) control law (SPEC-ST section 7).
+"""Self-optimising pole-shift (PS) control law (docs/CONTROLLER-SPEC.md section 7).
 
 The design A F + B G = A(alpha q^-1) is the linear system M omega = L(alpha) of eq. (14), with M
 the Sylvester matrix of A and B. The control u(alpha) = X^T M^-1 L(alpha) is an exact polynomial
@@ -109,7 +109,8 @@ def invert(M: np.ndarray, m: int, inverse: np.ndarray, aug: np.ndarray) -> float
 
 @njit(cache=True, nogil=True)
 def control_polynomial(inverse: np.ndarray, X: np.ndarray, a: np.ndarray, s: np.ndarray) -> None:
-    """s[0..na]: u(alpha) = sum s_i alpha^i for the law solved from M^-1 (SPEC-ST 7.2).
+    """s[0..na]: u(alpha) = sum s_i alpha^i for the law solved from M^-1 (docs/CONTROLLER-SPEC.md
+    7.2).
 
     With w = M^-T X, u(alpha) = sum_i w_i a_i (alpha^i - 1), so s_i = w_i a_i and
     s_0 = -sum s_i (u(1) = 0: alpha = 1 means no control).
@@ -144,7 +145,7 @@ def stability_interval(lam: float, alpha_min: float, alpha_max: float, margin: f
     """Feasible alpha interval [lo, hi]: |alpha| lam <= 1 - margin within the user bounds.
 
     When the user bounds miss the stable set (alpha_min > (1 - margin)/lam) the interval
-    collapses onto the largest stable alpha (SPEC-ST 7.4a).
+    collapses onto the largest stable alpha (docs/CONTROLLER-SPEC.md 7.4a).
     """
     limit = np.inf if lam == 0.0 else (1.0 - margin) / lam
     lo = max(alpha_min, -limit)
@@ -230,7 +231,8 @@ def pole_shift_control(
     tie_break: int, alpha_prev: float, omega: np.ndarray, mwork: np.ndarray,
     pwork: np.ndarray, zwork: np.ndarray, work: np.ndarray,
 ):
-    """Design the law from (a, b) and pick alpha for this sample (SPEC-ST steps 5-6).
+    """Design the law from (a, b) and pick alpha for this sample (docs/CONTROLLER-SPEC.md section
+    3, steps 5-6).
 
     Returns (designed, alpha, u, lambda, lo, hi, feasible). ``designed`` is False when M is
     singular or its condition number exceeds ``cond_max``; omega is then left untouched.

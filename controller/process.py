@@ -19,31 +19,30 @@ The controller is configured from the measurement layout and the chosen add-on v
 of the add-on's state (probing, in service, frozen, re-identifying) goes out as the control
 frame's status and into the recording as an event.
 An emulator that vanishes without its stop event (a crash, a kill) is waited for up to
-``wait_peer_s``; when one publishes again, the identifier starts over (``reset``: back to no
+``wait_peer``; when one publishes again, the identifier starts over (``reset``: back to no
 model, the loaded one, or the profile's commissioned model), the sequence check accepts the
 new stream from 0, and the grid is phased again; nothing measured before the restart is used.
 """
 
 import queue
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import zenoh
 
-from bridge.clock import PacingClock, phase_shift_ns, prepare_loop, realtime_setup
+from bridge.clock import PacingClock, phase_shift_ns
+from bridge.entities import CONTROLLER
 from bridge.runtime import (
     NewestFrame,
+    PacedProcess,
     PeerMissingError,
     PeerWatch,
-    ProgressWriter,
-    StopFlag,
-    guarded,
+    ProcessOptions,
     wait_for,
 )
-from bridge.session import SessionOptions, realtime_publisher
-from bridge.stats import MissCounter, Series, format_table, write_json
-from bridge.telemetry import Telemetry
+from bridge.session import realtime_publisher
+from bridge.stats import Timings
 from bridge.wire import (
     ADDON_VARIANTS,
     EVENT_STOP,
@@ -51,13 +50,14 @@ from bridge.wire import (
     KIND_MEAS,
     LAYOUT_SISO,
     LAYOUT_TWO_AREA,
+    SAMPLE_TIME_S,
     Frame,
     FrameDecoder,
-    Keys,
     encode_ctrl,
 )
-from controller.addon import load_model, save_model
+from controller.addon import SelfTuningAddon, load_model, save_model
 from controller.profiles import addon_overrides, make_addon
+from controller.self_tuning import SelfTuningController
 
 SAMPLE_LEAD_S = 0.0002
 """How long before the emulator publishes a sample measurement the controller wakes (then
@@ -70,22 +70,18 @@ REPHASE_TOLERANCE_S = 0.0003
 SILENCE_S = 1.0
 """In real time, no measurement for this long means the emulator is gone (a fallback to its
 liveliness token, which a loaded machine can deliver late)."""
+_LEAD_NS = round(SAMPLE_LEAD_S * 1e9)
+_TOLERANCE_NS = round(REPHASE_TOLERANCE_S * 1e9)
+TIMING = ("wake_jitter", "measurement_age", "compute", "publish")
+"""The timing series, by their names in the stats file."""
+_CAPACITY = 1 << 20
 
 
-@dataclass
-class ControllerOptions:
-    out: Path
-    prefix: str
-    run_id: str
-    session: SessionOptions
-    ts: float = 0.02
+@dataclass(kw_only=True)
+class ControllerOptions(ProcessOptions):
+    ts: float = SAMPLE_TIME_S
     deadline: float = 0.002
-    mode: str = "realtime"
     duration: float | None = None
-    wait_peer_s: float = 20.0
-    priority: int | None = None
-    cpu: int | None = None
-    lock_memory: bool = False
     addon: str = "pi+st"
     """The two-area plant's add-on variant (controller.profiles.ADDON_VARIANTS)."""
     u_limit: float | None = None
@@ -94,9 +90,29 @@ class ControllerOptions:
     """The self-tuning add-on may excite the plant to identify it (``--no-probe``: False)."""
     model_in: Path | None = None
     model_out: Path | None = None
-    warnings: list = field(default_factory=list)
-    viewer: str | None = None
-    """Also stream the recording to a live Rerun viewer at this gRPC URL."""
+
+
+@dataclass(slots=True)
+class _Grid:
+    """The real-time loop's grid, phased on the plant's sample instants, and what the loop
+    carries from cycle to cycle."""
+
+    clock: PacingClock
+    ts_ns: int
+    wait_ns: int
+    """How long after the wake-up a cycle waits for its sample frame."""
+    deadline_ns: float
+    used_seq: int = -1
+    """The measurement answered last: a cycle without a newer one is stale."""
+
+
+def check_options(options: ControllerOptions) -> None:
+    """ValueError for settings no run can use (before anything starts)."""
+    if not (options.ts > 0 and 0 < options.deadline <= options.ts):
+        raise ValueError(f"need ts > 0 and 0 < deadline <= ts, got ts={options.ts}, "
+                         f"deadline={options.deadline}")
+    if options.addon not in ADDON_VARIANTS:
+        raise ValueError(f"add-on must be one of {ADDON_VARIANTS}, got {options.addon!r}")
 
 
 def warm_up_kernels(addon: str) -> None:
@@ -106,27 +122,19 @@ def warm_up_kernels(addon: str) -> None:
     make_addon(LAYOUT_TWO_AREA, addon).step(0.0)
 
 
-class ControllerProcess:
+class ControllerProcess(PacedProcess[ControllerOptions]):
+    role = CONTROLLER
+
     def __init__(self, options: ControllerOptions) -> None:
-        if not (options.ts > 0 and 0 < options.deadline <= options.ts):
-            raise ValueError(f"need ts > 0 and 0 < deadline <= ts, got ts={options.ts}, "
-                             f"deadline={options.deadline}")
-        if options.addon not in ADDON_VARIANTS:
-            raise ValueError(f"add-on must be one of {ADDON_VARIANTS}, got {options.addon!r}")
-        self.o = options
+        check_options(options)
+        super().__init__(options, Timings(_CAPACITY, TIMING))
         self.model = None if options.model_in is None else load_model(options.model_in)
         # a bad model file or parameter fails here, before any session starts
         make_addon(LAYOUT_TWO_AREA, options.addon, self._overrides(LAYOUT_TWO_AREA),
                    self.model)
         self.saved_model: str | None = None
-        self.keys = Keys(options.prefix)
-        self.stop = StopFlag()
-        capacity = 1 << 20
-        self.jitter = Series(capacity)
-        self.age = Series(capacity)
-        self.compute = Series(capacity)
-        self.publish = Series(capacity)
-        self.deadline = MissCounter()
+        self.decoder = FrameDecoder(KIND_MEAS)
+        self.event_decoder = FrameDecoder(KIND_EVENT)
         self.cycles = 0
         self.stale = 0
         self.late_samples = 0
@@ -134,7 +142,8 @@ class ControllerProcess:
         or the sample answered late)."""
         self.rephases = 0
         self.ctrl_seq = 0
-        self.ctl = None
+        self.ctl: SelfTuningAddon | SelfTuningController | None = None
+        """Made for the plant's layout by its first measurement (``_controller_for``)."""
         self.layout = 0
         self.last_status = -1
         self.state_changes = 0
@@ -144,16 +153,17 @@ class ControllerProcess:
         self.emulator_restarts = 0
 
     def _overrides(self, layout: int) -> dict:
-        o = self.o
+        o = self.options
         return addon_overrides(layout, o.addon, o.u_limit, o.alpha_min, o.probe)
 
-    def _controller_for(self, frame: Frame):
+    def _controller_for(self, frame: Frame) -> SelfTuningAddon | SelfTuningController:
         if self.ctl is None:
             self.layout = frame.layout
-            self.ctl = make_addon(frame.layout, self.o.addon, self._overrides(frame.layout),
+            self.ctl = make_addon(frame.layout, self.options.addon,
+                                  self._overrides(frame.layout),
                                   self.model if frame.layout == LAYOUT_TWO_AREA else None)
             ts = self.ctl.config.ts
-            if abs(ts - self.o.ts) > 1e-12:
+            if abs(ts - self.options.ts) > 1e-12:
                 raise ValueError(f"this plant's add-on (model, prefilter) is made for Ts = "
                                  f"{ts} s: run the controller with --ts {ts}")
             self.telemetry.label("controller/theta", self.ctl.theta_names)
@@ -170,7 +180,12 @@ class ControllerProcess:
                                       frame.seq, u, ctl.alpha, status))
         published = time.monotonic_ns()
         self.ctrl_seq += 1
-        t = frame.plant_time
+        self._log(ctl, frame.plant_time, wall_s, u, status)
+        return computed, published
+
+    def _log(self, ctl: SelfTuningAddon | SelfTuningController, t: float, wall_s: float,
+             u: float, status: int) -> None:
+        """The add-on's state into the recording (a change of state as an event)."""
         if status != self.last_status:
             self.last_status = status
             self.state_changes += 1
@@ -182,48 +197,29 @@ class ControllerProcess:
         self.telemetry.add("controller/mode", t, wall_s, (freq, 100.0 * damping))
         self.telemetry.add("controller/validity", t, wall_s, ctl.validity)
         self.telemetry.add("controller/status", t, wall_s, float(status))
-        return computed, published
-
-    def run(self) -> int:
-        o = self.o
-        o.out.mkdir(parents=True, exist_ok=True)
-        self.telemetry = Telemetry(o.out / "controller.rrd", o.run_id, viewer=o.viewer, names={
-            "timing/controller": ["wake jitter", "measurement age", "compute"],
-            "controller/mode": ["mode frequency (Hz)", "mode damping (%)"],
-            "controller/validity": ["model in service", "identifier's estimate"]})
-        self.writer = ProgressWriter(self.telemetry, self._write_stats)
-        self.decoder = FrameDecoder(KIND_MEAS)
-        self.event_decoder = FrameDecoder(KIND_EVENT)
-        # mlockall first (it takes seconds), SCHED_FIFO and pinning just before the loop:
-        # Zenoh's threads, started in between, keep the normal policy and every CPU
-        o.warnings += realtime_setup(None, None, o.lock_memory)
-        return guarded("controller", o.session, self._session, self.finish)
 
     def _session(self, session: zenoh.Session) -> None:
-        o = self.o
-        self.ctrl_pub = realtime_publisher(session, self.keys.ctrl, lossless=o.mode == "lockstep")
-        measurements = NewestFrame(session, self.keys.meas, self.decoder,
-                                   keep_all=o.mode == "lockstep")
+        o = self.options
+        lockstep = o.mode == "lockstep"
+        self.ctrl_pub = realtime_publisher(session, self.keys.ctrl, lossless=lockstep)
+        measurements = NewestFrame(session, self.keys.meas, self.decoder, keep_all=lockstep)
         emulator = PeerWatch(session, self.keys.alive("emulator"))
         events = session.declare_subscriber(self.keys.event, self._on_event)
         warm_up_kernels(o.addon)
-        o.warnings += realtime_setup(o.priority, o.cpu, False)
-        for w in o.warnings:
-            print(f"controller: warning: {w}", flush=True)
-        prepare_loop()
+        self._go_realtime()
         # the emulator starts on this token: ready only now (kernels loaded, real-time set,
         # GC frozen); earlier, the first half second of measurements queued behind all that
         token = session.liveliness().declare_token(self.keys.alive("controller"))
         print(f"controller: {o.mode}, Ts {o.ts * 1e3:g} ms, deadline "
               f"{o.deadline * 1e3:g} ms; waiting for measurements on {o.prefix}", flush=True)
-        wait_for(measurements.arrived, o.wait_peer_s, "measurement", self.stop)
-        self._controller_for(measurements.newest)
+        wait_for(measurements.arrived, o.wait_peer, "measurement", self.stop)
+        first = measurements.newest
+        assert first is not None, "arrived is set only after newest"
+        self._controller_for(first)
         self.started_ns = time.monotonic_ns()
+        run = self._run_lockstep if lockstep else self._run_realtime
         while True:
-            if o.mode == "lockstep":
-                self._run_lockstep(measurements, emulator)
-            else:
-                self._run_realtime(measurements, emulator)
+            run(measurements, emulator)
             if not self._emulator_came_back(measurements):
                 break
         token.undeclare()
@@ -238,188 +234,193 @@ class ControllerProcess:
     def _emulator_came_back(self, measurements: NewestFrame) -> bool:
         """After the loop ended: wait for a restarted emulator and start over on it, unless
         the run ended (stop signal, duration, the emulator's stop event)."""
-        o = self.o
-        elapsed = (time.monotonic_ns() - self.started_ns) / 1e9
-        if (self.stop.is_set() or self.emulator_stopped
-                or (o.duration is not None and elapsed >= o.duration)):
+        o = self.options
+        if self.stop.is_set() or self.emulator_stopped or self._duration_over():
             return False
         print(f"controller: the emulator vanished without stopping; waiting up to "
-              f"{o.wait_peer_s:g} s for it to come back", flush=True)
+              f"{o.wait_peer:g} s for it to come back", flush=True)
         measurements.clear()
         self.decoder.restart()
         self.event_decoder.restart()
         try:
-            wait_for(measurements.arrived, o.wait_peer_s, "restarted emulator", self.stop)
+            wait_for(measurements.arrived, o.wait_peer, "restarted emulator", self.stop)
         except PeerMissingError:
             return False
+        first = measurements.newest
+        assert first is not None, "arrived is set only after newest"
+        self._start_over(first)
+        return True
+
+    def _start_over(self, first: Frame) -> None:
+        """On a restarted emulator: the identifier from the start, the restart noted."""
+        assert self.ctl is not None, "made on the first measurement, before the first loop"
         self.ctl.reset()
         self.last_status = -1
         self.silent_stop = False
         self.emulator_restarts += 1
-        wall_s = (time.monotonic_ns() - self.started_ns) / 1e9
-        self.telemetry.note("events/controller", measurements.newest.plant_time, wall_s,
+        self.telemetry.note("events/controller", first.plant_time,
+                            self.wall_s(time.monotonic_ns()),
                             f"emulator restart #{self.emulator_restarts}: identifier reset")
         print(f"controller: emulator back (restart #{self.emulator_restarts}); identifier "
               f"reset", flush=True)
-        return True
+
+    def _duration_over(self) -> bool:
+        elapsed = (time.monotonic_ns() - self.started_ns) / 1e9
+        return self.options.duration is not None and elapsed >= self.options.duration
 
     def _over(self, emulator: PeerWatch, measurements: NewestFrame) -> bool:
         if self.stop.is_set() or emulator.gone.is_set():
             return True
         silence = (time.monotonic_ns() - measurements.arrived_ns) / 1e9
-        limit = self.o.wait_peer_s if self.o.mode == "lockstep" else SILENCE_S
+        limit = self.options.wait_peer if self.options.mode == "lockstep" else SILENCE_S
         if silence > limit:
             self.silent_stop = True
             return True
-        elapsed = (time.monotonic_ns() - self.started_ns) / 1e9
-        return self.o.duration is not None and elapsed >= self.o.duration
+        return self._duration_over()
 
     def _run_lockstep(self, measurements: NewestFrame, emulator: PeerWatch) -> None:
+        assert measurements.queue is not None, "lockstep subscribes with keep_all"
         while not self._over(emulator, measurements):
             try:
                 frame = measurements.queue.get(timeout=0.05)
             except queue.Empty:
                 continue
-            wall = (time.monotonic_ns() - self.started_ns) / 1e9
-            self._answer(frame, wall)
+            self._answer(frame, self.wall_s(time.monotonic_ns()))
             self.cycles += 1
             self._maybe_flush()
 
+    # --- real time: wake -> take the sample -> answer -> follow the plant's phase ---------
     def _run_realtime(self, measurements: NewestFrame, emulator: PeerWatch) -> None:
-        o = self.o
-        ts_ns = round(o.ts * 1e9)
-        lead_ns = round(SAMPLE_LEAD_S * 1e9)
-        wait_ns = round(o.deadline * SAMPLE_WAIT_SHARE * 1e9)
-        tolerance_ns = round(REPHASE_TOLERANCE_S * 1e9)
+        grid = self._phase_grid(measurements, emulator)
+        while grid is not None and not self._over(emulator, measurements):
+            late = grid.clock.wait()
+            woke = grid.clock.deadline_ns()
+            self.timing["wake_jitter"].add(late / 1e3)
+            self.cycles += 1
+            frame = self._sample_of(grid, measurements, woke)
+            if frame is None or frame.seq <= grid.used_seq:
+                self.stale += 1
+            else:
+                grid.used_seq = frame.seq
+                self._cycle(frame, late, woke, grid.deadline_ns)
+            self._follow_phase(grid, measurements.newest_sample, woke + _LEAD_NS)
+            self._maybe_flush()
+
+    def _phase_grid(self, measurements: NewestFrame, emulator: PeerWatch) -> _Grid | None:
+        """The grid: wake SAMPLE_LEAD_S before the emulator publishes a sample measurement
+        (same host: the same monotonic clock), then wait for that very frame. None when the
+        run ended before a first sample came."""
         first = measurements.newest_sample
         while first is None and not self._over(emulator, measurements):
             time.sleep(0.0005)  # phase on a sample instant of the plant
             first = measurements.newest_sample
         if first is None:
-            return
-        # the grid: wake SAMPLE_LEAD_S before the emulator publishes a sample measurement
-        # (same host: the same monotonic clock), then wait for that very frame
+            return None
+        o = self.options
+        ts_ns = round(o.ts * 1e9)
         clock = PacingClock(o.ts)
         periods = (time.monotonic_ns() - first.send_ns) // ts_ns + 1
-        clock.start(first.send_ns - lead_ns + (periods - 1) * ts_ns)
-        used_seq = -1
-        deadline_ns = o.deadline * 1e9
-        while not self._over(emulator, measurements):
-            late = clock.wait()
-            woke = clock.deadline_ns()
-            self.jitter.add(late / 1e3)
-            self.cycles += 1
-            # this period's sample frame: sent after the middle of the previous period
-            since_ns = woke + lead_ns - ts_ns // 2
+        clock.start(first.send_ns - _LEAD_NS + (periods - 1) * ts_ns)
+        return _Grid(clock, ts_ns, round(o.deadline * SAMPLE_WAIT_SHARE * 1e9),
+                     o.deadline * 1e9)
 
-            def sampled(since_ns=since_ns) -> bool:
-                frame = measurements.newest_sample
-                return frame is not None and frame.send_ns >= since_ns
+    def _sample_of(self, grid: _Grid, measurements: NewestFrame, woke: int) -> Frame | None:
+        """This period's sample frame, waited for; or, late, the newest frame there is."""
+        # this period's sample frame: sent after the middle of the previous period
+        since_ns = woke + _LEAD_NS - grid.ts_ns // 2
 
-            if measurements.wait_until(sampled, woke + wait_ns):
-                frame = measurements.newest_sample
-            else:
-                self.late_samples += 1
-                frame = measurements.newest  # no sample in time: the newest there is
-                if (frame is None or frame.seq <= used_seq) and measurements.wait_until(
-                        sampled, woke + ts_ns // 2):
-                    # nothing newer (a plant that publishes only its samples): answer the
-                    # late sample late, a counted deadline miss, rather than skip it (a
-                    # skipped sample shifts the identifier's history: the SISO plant
-                    # diverged after about 30 s of host stalls that way)
-                    frame = measurements.newest_sample
-            if frame is None or frame.seq <= used_seq:
-                self.stale += 1
-            else:
-                used_seq = frame.seq
-                self._cycle(frame, late, woke, deadline_ns)
-            self._follow_phase(clock, measurements.newest_sample, woke + lead_ns, ts_ns,
-                               tolerance_ns)
-            self._maybe_flush()
+        def sampled() -> bool:
+            frame = measurements.newest_sample
+            return frame is not None and frame.send_ns >= since_ns
+
+        if measurements.wait_until(sampled, woke + grid.wait_ns):
+            return measurements.newest_sample
+        self.late_samples += 1
+        frame = measurements.newest  # no sample in time: the newest there is
+        if (frame is None or frame.seq <= grid.used_seq) and measurements.wait_until(
+                sampled, woke + grid.ts_ns // 2):
+            # nothing newer (a plant that publishes only its samples): answer the late
+            # sample late, a counted deadline miss, rather than skip it (a skipped sample
+            # shifts the identifier's history: the SISO plant diverged after about 30 s of
+            # host stalls that way)
+            frame = measurements.newest_sample
+        return frame
 
     def _cycle(self, frame: Frame, late_ns: int, woke_ns: int, deadline_ns: float) -> None:
         start = time.monotonic_ns()
-        self.age.add((start - frame.send_ns) / 1e3)
-        computed, published = self._answer(frame, (start - self.started_ns) / 1e9)
-        self.compute.add((computed - start) / 1e3)
-        self.publish.add((published - computed) / 1e3)
+        age_us = (start - frame.send_ns) / 1e3
+        self.timing["measurement_age"].add(age_us)
+        computed, published = self._answer(frame, self.wall_s(start))
+        self.timing["compute"].add((computed - start) / 1e3)
+        self.timing["publish"].add((published - computed) / 1e3)
         self.deadline.add(published - woke_ns > deadline_ns)
-        self.telemetry.add("timing/controller", frame.plant_time,
-                           (start - self.started_ns) / 1e9,
-                           (late_ns / 1e3, (start - frame.send_ns) / 1e3,
-                            (computed - start) / 1e3))
+        self.telemetry.add("timing/controller", frame.plant_time, self.wall_s(start),
+                           (late_ns / 1e3, age_us, (computed - start) / 1e3))
 
-    def _follow_phase(self, clock: PacingClock, sample: Frame | None, expected_ns: int,
-                      ts_ns: int, tolerance_ns: int) -> None:
+    def _follow_phase(self, grid: _Grid, sample: Frame | None, expected_ns: int) -> None:
         """Keep the grid on the plant's sample instants: an emulator that re-anchored after
         an overrun (or a restarted one) publishes them at another phase of the period; the
         grid moves later by that offset (modulo Ts), counted in ``rephases``."""
         if sample is None:
             return
-        shift = phase_shift_ns(sample.send_ns, expected_ns, ts_ns, tolerance_ns)
+        shift = phase_shift_ns(sample.send_ns, expected_ns, grid.ts_ns, _TOLERANCE_NS)
         if shift:
-            clock.shift(shift)
+            grid.clock.shift(shift)
             self.rephases += 1
 
     def _maybe_flush(self) -> None:
         """Once a second, right after a cycle's control went out (the next sample is most of
         a period away): the recording's buffers and the stats file, on this thread."""
-        if self.cycles % max(1, round(1.0 / self.o.ts)) == 0:
+        if self.cycles % max(1, round(1.0 / self.options.ts)) == 0:
             self.writer.request()
             self.writer.write_all()
 
-    def _write_stats(self) -> None:
-        # counters only: percentiles of the whole run cost milliseconds, fine once at the end
-        write_json(self.o.out / "controller-stats.json", self.summary(timing=False))
-
+    # --- end --------------------------------------------------------------------------
     def summary(self, timing: bool = True) -> dict:
-        """The stats file's content; ``timing=False`` (the in-run updates) skips percentiles."""
-        o = self.o
-        ctl = self.ctl
+        o = self.options
         return {
             "role": "controller", "run_id": o.run_id, "mode": o.mode, "ts_s": o.ts,
             "deadline_s": o.deadline, "cycles": self.cycles, "controls_published": self.ctrl_seq,
             "deadline": self.deadline.summary(),
-            "timing": {"wake_jitter": self.jitter.summary(),
-                       "measurement_age": self.age.summary(),
-                       "compute": self.compute.summary(),
-                       "publish": self.publish.summary()} if timing else {},
+            "timing": self.timing.summary() if timing else {},
             "frames": {**self.decoder.counters(), "stale": self.stale,
                        "late_samples": self.late_samples},
             "rephases": self.rephases,
             "emulator_restarts": self.emulator_restarts,
-            "controller": None if ctl is None else {
-                "layout": self.layout, "addon": o.addon, "status": ctl.status,
-                "state_changes": self.state_changes, "counters": ctl.counters,
-                "theta": [float(v) for v in ctl.theta], "alpha": ctl.alpha,
-                "mode": dict(zip(("freq_hz", "damping_ratio"), map(float, ctl.mode),
-                                 strict=True)),
-                "validity": [float(v) for v in ctl.validity],
-                "model_in": None if o.model_in is None else str(o.model_in),
-                "model_out": self.saved_model},
+            "controller": self._addon_summary(),
             "stopped_by": self.stop.signal_name or ("emulator silent" if self.silent_stop
                                                     else "end"),
-            "realtime_warnings": o.warnings,
+            "realtime_warnings": self.warnings,
         }
+
+    def _addon_summary(self) -> dict | None:
+        ctl, o = self.ctl, self.options
+        if ctl is None:
+            return None
+        return {
+            "layout": self.layout, "addon": o.addon, "status": ctl.status,
+            "state_changes": self.state_changes, "counters": ctl.counters,
+            "theta": [float(v) for v in ctl.theta], "alpha": ctl.alpha,
+            "mode": dict(zip(("freq_hz", "damping_ratio"), map(float, ctl.mode), strict=True)),
+            "validity": [float(v) for v in ctl.validity],
+            "model_in": None if o.model_in is None else str(o.model_in),
+            "model_out": self.saved_model}
 
     def _save_model(self) -> None:
         """``--model-out``: the self-tuning add-on's model in service at the end, if any."""
-        o = self.o
-        if o.model_out is None or self.ctl is None or self.layout != LAYOUT_TWO_AREA:
+        o, ctl = self.options, self.ctl
+        if o.model_out is None or ctl is None or self.layout != LAYOUT_TWO_AREA:
             return
-        if o.addon != "pi+st" or not self.ctl.in_service:
+        # the two-area plant's pi+st add-on, the one variant that is a SelfTuningAddon
+        if not isinstance(ctl, SelfTuningAddon) or not ctl.in_service:
             print(f"controller: warning: no self-tuning model in service to write to "
                   f"{o.model_out}", flush=True)
             return
-        save_model(self.ctl.model(), o.model_out, run_id=o.run_id,
+        save_model(ctl.model(), o.model_out, run_id=o.run_id,
                    made_by="upfc-hil controller --model-out")
         self.saved_model = str(o.model_out)
 
     def finish(self) -> None:
+        """The model first: the stats report where it went."""
         self._save_model()
-        summary = self.summary()
-        try:
-            write_json(self.o.out / "controller-stats.json", summary)
-        finally:
-            self.telemetry.close()
-        print(format_table({"controller": summary}), flush=True)
+        super().finish()

@@ -10,9 +10,10 @@ The two-area plant's add-on comes in three variants (``ADDON_VARIANTS``):
   no model (or starts warm from a saved one) and keeps its model valid;
 - ``pi+st-fixed``: the add-on of the first round, a pole-shift law with alpha fixed at a decay
   shift of ADDON_DECAY_SHIFT per second on an ARX(4, 4) model commissioned offline at
-  condition II (``tools/commission.py``) that adapts slowly from it (docs/ARCHITECTURE.md,
+  condition II (``tools/studies/commission.py``) that adapts slowly from it (docs/ARCHITECTURE.md,
   "The fixed add-on");
-- ``pi+st-spec``: the paper's algorithm exactly as SPEC-ST specifies it (``SPEC_ST_ADDON``).
+- ``pi+st-spec``: the paper's algorithm exactly as docs/CONTROLLER-SPEC.md specifies it
+  (``SPEC_ST_ADDON``).
 """
 
 import json
@@ -20,27 +21,26 @@ import math
 from functools import cache
 from importlib import resources
 
-from bridge.wire import ADDON_VARIANTS, LAYOUT_SISO, LAYOUT_TWO_AREA
+from bridge.wire import ADDON_VARIANTS, LAYOUT_SISO, LAYOUT_TWO_AREA, SAMPLE_TIME_S
 from controller.addon import SelfTuningAddon
 from controller.self_tuning import SelfTuningController
 
-ADDON_TS = 0.02
-"""The add-on's sample time (the paper's 20 ms)."""
 ADDON_DECAY_SHIFT = 0.4
 """1/s added to the decay rate of every identified pole: alpha = exp(-0.4 Ts)."""
-ADDON_CONDITIONING = {"na": 4, "nb": 4, "washout_s": 3.0, "lowpass_hz": 1.5, "ts": ADDON_TS}
+ADDON_CONDITIONING = {"na": 4, "nb": 4, "washout_s": 3.0, "lowpass_hz": 1.5, "ts": SAMPLE_TIME_S}
 """What the commissioned model was fitted with; the controller must condition the same way."""
 MODEL_FILE = "two_area_model.json"
-"""The fixed add-on's model (``upfc-hil study commission --fixed``)."""
+"""The fixed add-on's model (``upfc-hil study commission --addon pi+st-fixed``)."""
 WARM_MODEL_FILE = "two_area_addon_model.json"
 """The self-tuning add-on's own commissioning at condition II (``upfc-hil study commission``):
 what ``pi+st`` starts warm from in Table II."""
 
 SPEC_ST_ADDON = {"na": 3, "nb": 3, "u_min": -0.55, "u_max": 0.55, "alpha_min": 0.5,
                  "alpha_max": 1.0, "theta0": None, "p0": 1e6, "t_on": 8, "washout_s": 0.0,
-                 "lowpass_hz": 0.0, "ts": ADDON_TS, "freeze_ratio": 0.0, "freeze_floor": 0.0,
+                 "lowpass_hz": 0.0, "ts": SAMPLE_TIME_S, "freeze_ratio": 0.0, "freeze_floor": 0.0,
                  "freeze_hold": 0}
-"""The add-on as SPEC-ST section 9 specifies it (every key of the two-area profile, so that it
+"""The add-on as docs/CONTROLLER-SPEC.md section 9 specifies it (every key of the two-area profile,
+so that it
 replaces the profile when merged over it): ARX(3, 3) from theta = 0, alpha optimised over
 [0.5, 1], no conditioning, no guard."""
 
@@ -64,18 +64,19 @@ def warm_model() -> dict:
 
 
 def _two_area_addon() -> dict:
-    alpha = math.exp(-ADDON_DECAY_SHIFT * ADDON_TS)
+    alpha = math.exp(-ADDON_DECAY_SHIFT * SAMPLE_TIME_S)
     return {**ADDON_CONDITIONING, "u_min": -0.55, "u_max": 0.55,
             "alpha_min": alpha, "alpha_max": alpha,
             "theta0": tuple(commissioned_model()["theta"]), "p0": 1e-3, "t_on": 0,
-            "freeze_ratio": 4.0, "freeze_floor": 0.02, "freeze_hold": round(1.0 / ADDON_TS)}
+            "freeze_ratio": 4.0, "freeze_floor": 0.02, "freeze_hold": round(1.0 / SAMPLE_TIME_S)}
 
 
 def addon_profile(layout: int) -> dict:
     """SelfTuningController keyword arguments for a plant's measurement layout (the two-area
     plant's: the fixed add-on's)."""
     if layout == LAYOUT_SISO:
-        # the paper's SISO test: limits +-1 and the full alpha interval (SPEC-ST 6, 7.4a)
+        # the paper's SISO test: limits +-1 and the full alpha interval (docs/CONTROLLER-SPEC.md 6,
+        # 7.4a)
         return {"u_min": -1.0, "u_max": 1.0, "alpha_min": -1.0}
     if layout == LAYOUT_TWO_AREA:
         return _two_area_addon()

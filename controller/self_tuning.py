@@ -1,17 +1,20 @@
 """The add-on self-tuning controller: CRLS identifier + self-optimising pole shift, one sample.
 
-``st_step`` is the whole per-sample algorithm of SPEC-ST section 3 as one numba kernel over
-preallocated arrays (no allocation, GIL released); ``SelfTuningController`` owns those arrays,
-validates its inputs and is what every process and study calls. It knows nothing of sockets
-or clocks.
+``st_step`` is the whole per-sample algorithm of docs/CONTROLLER-SPEC.md section 3 as one numba
+kernel over preallocated arrays (no allocation, GIL released); ``SelfTuningController`` owns
+those arrays, validates its inputs and is what every process and study calls. It knows
+nothing of sockets or clocks.
 """
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, fields
+from typing import Any
 
 import numpy as np
 from numba import njit
 
+from bridge.records import make_record, record_bytes, record_dtype
+from bridge.wire import SAMPLE_TIME_S
 from controller.identifier import (
     BETA_MODES,
     UPDATE_CONSTRAINED,
@@ -40,24 +43,30 @@ STATUS_REJECTED = 3
 """Non-finite input: the sample was dropped and the last output held."""
 STATUS_NAMES = ("warmup", "active", "singular", "rejected")
 
-# float parameters
-P_UMIN, P_UMAX, P_P0, P_RHO_INIT, P_RHO0, P_RHO_INF, P_BETA0, P_N1_FLOOR = range(8)
-P_TRACE_MAX, P_ALPHA_MIN, P_ALPHA_MAX, P_STAB_MARGIN, P_COND_MAX, P_DITHER_AMP = range(8, 14)
-P_F_B0, P_F_B1, P_F_B2, P_F_A1, P_F_A2 = range(14, 19)  # prefilter biquad
-P_FREEZE_RATIO, P_FREEZE_FLOOR = 19, 20
-N_PAR = 21
-# integer parameters
-I_NA, I_NB, I_CONSTRAINED, I_BETA_MODE, I_CONSTRAIN_AFTER, I_T_ON, I_TIE_BREAK = range(7)
-I_FREEZE_HOLD = 7
-N_IPAR = 8
-# float scalars of the state
-S_RHO, S_ALPHA, S_U, S_LAMBDA, S_LO, S_HI, S_EPS, S_BETA, S_Y_PRED, S_HAS_GAINS = range(10)
-S_F_Z1, S_F_Z2, S_ERR_MS = 10, 11, 12
-N_SC = 13
-# integer counters of the state
-C_SAMPLES, C_REJECTED, C_CONSTRAINED, C_RESETS, C_SINGULAR, C_INFEASIBLE, C_FROZEN = range(7)
-C_STATUS, C_PRBS, C_FREEZE_LEFT = 7, 8, 9
-N_CNT = 10
+SCALARS = np.dtype([
+    # the kernel's state besides theta, P and the histories: one record
+    ("rho", np.float64),            # forgetting factor of the last update
+    ("alpha", np.float64),          # pole-shift factor of the last step
+    ("u", np.float64),              # the output last returned
+    ("lam", np.float64),            # largest |pole| of A at the last designed step
+    ("lo", np.float64), ("hi", np.float64),  # feasible alpha interval of that step
+    ("eps", np.float64),            # a-priori prediction error of the last update
+    ("beta", np.float64),           # the CRLS constraint's step scale of the last update
+    ("y_pred", np.float64),         # y_hat(t+1) for the output returned
+    ("f_z1", np.float64), ("f_z2", np.float64),  # prefilter states
+    ("err_ms", np.float64),         # running mean of the squared a-priori error (the guard)
+    ("has_gains", np.int64),        # omega holds a designed law
+    ("samples", np.int64),          # the counters (COUNTER_NAMES) ...
+    ("rejected", np.int64),
+    ("constrained", np.int64),
+    ("covariance_resets", np.int64),
+    ("singular", np.int64),
+    ("infeasible", np.int64),
+    ("frozen", np.int64),           # ... up to here
+    ("status", np.int64),           # STATUS_* of the last step
+    ("prbs", np.int64),             # the dither's shift register
+    ("freeze_left", np.int64),      # samples the guard still holds the estimate
+], align=True)
 COUNTER_NAMES = ("samples", "rejected", "constrained", "covariance_resets", "singular",
                  "infeasible", "frozen")
 ERR_MS_WEIGHT = 0.02
@@ -67,63 +76,68 @@ _PRBS_SEED = 0xACE1
 
 
 @njit(cache=True, nogil=True)
-def _prbs(cnt, amplitude):
+def _prbs(sc, amplitude: float) -> float:
     """+-amplitude from a 16-bit maximal-length LFSR (x^16 + x^14 + x^13 + x^11 + 1)."""
-    lfsr = cnt[C_PRBS]
+    lfsr = sc.prbs
     bit = (lfsr ^ (lfsr >> 2) ^ (lfsr >> 3) ^ (lfsr >> 5)) & 1
     lfsr = (lfsr >> 1) | (bit << 15)
-    cnt[C_PRBS] = lfsr
+    sc.prbs = lfsr
     return amplitude if lfsr & 1 else -amplitude
 
 
 @njit(cache=True, nogil=True)
-def _frozen(theta, phi, y, t, sc, cnt, par, ipar) -> bool:
+def _frozen(theta, phi, y, t, sc, par) -> bool:
     """The disturbance guard: skip the identifier update for ``freeze_hold`` samples after an
     a-priori prediction error beyond ``freeze_ratio`` times its running RMS (and beyond
     ``freeze_floor``), armed from ``constrain_after`` samples on. A fault's transient is not
     the plant the law must be designed for, and with rho -> 1 a few such samples would
     otherwise set the estimate for good."""
-    ratio = par[P_FREEZE_RATIO]
+    ratio = par.freeze_ratio
     if ratio > 0.0:
         eps = y
         for i in range(theta.shape[0]):
             eps -= theta[i] * phi[i]
         e2 = eps * eps
-        armed = t >= ipar[I_CONSTRAIN_AFTER]  # like the CRLS constraint: not while learning
-        if armed and e2 > max(ratio * ratio * sc[S_ERR_MS], par[P_FREEZE_FLOOR] ** 2):
-            cnt[C_FREEZE_LEFT] = ipar[I_FREEZE_HOLD] + 1
-        sc[S_ERR_MS] += ERR_MS_WEIGHT * (e2 - sc[S_ERR_MS])
-    if cnt[C_FREEZE_LEFT] > 0:
-        cnt[C_FREEZE_LEFT] -= 1
+        armed = t >= par.constrain_after  # like the CRLS constraint: not while learning
+        if armed and e2 > max(ratio * ratio * sc.err_ms, par.freeze_floor ** 2):
+            sc.freeze_left = par.freeze_hold + 1
+        sc.err_ms += ERR_MS_WEIGHT * (e2 - sc.err_ms)
+    if sc.freeze_left > 0:
+        sc.freeze_left -= 1
         return True
     return False
 
 
 @njit(cache=True, nogil=True)
 def st_step(
-    theta: np.ndarray, P: np.ndarray, past: np.ndarray, sc: np.ndarray, cnt: np.ndarray,
-    par: np.ndarray, ipar: np.ndarray, work: np.ndarray, mwork: np.ndarray, pwork: np.ndarray,
-    zwork: np.ndarray, y: float, y_ref: float, u_applied: float, has_applied: bool,
+    theta: np.ndarray, P: np.ndarray, past: np.ndarray, state: np.ndarray, params: np.ndarray,
+    work: np.ndarray, mwork: np.ndarray, pwork: np.ndarray, zwork: np.ndarray, y: float,
+    y_ref: float, u_applied: float, has_applied: bool,
 ) -> float:
-    """One sample of the self-tuning controller ("error" routing, SPEC-ST section 6).
+    """One sample of the self-tuning controller ("error" routing, docs/CONTROLLER-SPEC.md section
+    6).
 
     Conditions y by the prefilter, identifies from it and the plant input (unless the
     disturbance guard holds the estimate), feeds back e = y - y_ref and minimises the
     prediction error against y_ref. ``u_applied`` (when ``has_applied``) is the input that
     reached the plant since the previous call; otherwise the previous output is assumed.
+    ``state`` holds the bytes of one ``SCALARS`` record and ``params`` of one ``PARAMS``
+    record (``bridge.records.record_bytes``: a record array costs more to pass).
     Returns u(t) in [u_min, u_max]. A non-finite sample leaves the state untouched.
     """
+    sc = state.view(SCALARS)[0]
+    par = params.view(PARAMS)[0]
     if not (np.isfinite(y) and np.isfinite(y_ref) and (np.isfinite(u_applied) or not has_applied)):
-        cnt[C_REJECTED] += 1
-        cnt[C_STATUS] = STATUS_REJECTED
-        return sc[S_U]
+        sc.rejected += 1
+        sc.status = STATUS_REJECTED
+        return sc.u
     # the prefilter (transposed direct form II; the identity when no conditioning is set)
     y_in = y
-    y = par[P_F_B0] * y_in + sc[S_F_Z1]
-    sc[S_F_Z1] = par[P_F_B1] * y_in - par[P_F_A1] * y + sc[S_F_Z2]
-    sc[S_F_Z2] = par[P_F_B2] * y_in - par[P_F_A2] * y
-    na = ipar[I_NA]
-    nb = ipar[I_NB]
+    y = par.f_b0 * y_in + sc.f_z1
+    sc.f_z1 = par.f_b1 * y_in - par.f_a1 * y + sc.f_z2
+    sc.f_z2 = par.f_b2 * y_in - par.f_a2 * y
+    na = par.na
+    nb = par.nb
     n = na + nb
     m = n - 1
     nf = nb - 1
@@ -138,28 +152,25 @@ def st_step(
     X = work[4 * n : 4 * n + m]
     design_work = work[4 * n + m :]
 
-    push_history(u_past, u_applied if has_applied else sc[S_U])
-    t = cnt[C_SAMPLES]
-    if t == 0:
-        rho = par[P_RHO_INIT]
-    else:
-        rho = next_forgetting_factor(sc[S_RHO], par[P_RHO0], par[P_RHO_INF])
-    sc[S_RHO] = rho
+    push_history(u_past, u_applied if has_applied else sc.u)
+    t = sc.samples
+    rho = par.rho_init if t == 0 else next_forgetting_factor(sc.rho, par.rho0, par.rho_inf)
+    sc.rho = rho
     fill_regressor(phi, y_past, u_past)
-    if _frozen(theta, phi, y, t, sc, cnt, par, ipar):
-        cnt[C_FROZEN] += 1
+    if _frozen(theta, phi, y, t, sc, par):
+        sc.frozen += 1
     else:
-        constrain = ipar[I_CONSTRAINED] == 1 and t >= ipar[I_CONSTRAIN_AFTER]
+        constrain = par.constrained and t >= par.constrain_after
         eps, beta, outcome = crls_update(
-            theta, P, phi, y, rho, constrain, par[P_BETA0], ipar[I_BETA_MODE],
-            par[P_N1_FLOOR], par[P_P0], par[P_TRACE_MAX], crls_work,
+            theta, P, phi, y, rho, constrain, par.beta0, par.beta_mode, par.n1_floor, par.p0,
+            par.trace_max, crls_work,
         )
-        sc[S_EPS] = eps
-        sc[S_BETA] = beta
+        sc.eps = eps
+        sc.beta = beta
         if outcome == UPDATE_CONSTRAINED:
-            cnt[C_CONSTRAINED] += 1
+            sc.constrained += 1
         elif outcome == UPDATE_RESET:
-            cnt[C_RESETS] += 1
+            sc.covariance_resets += 1
 
     e = y - y_ref
     for i in range(nf):
@@ -176,44 +187,44 @@ def st_step(
     for i in range(1, nb):
         c += b[i] * u_past[i - 1]
 
-    alpha = sc[S_ALPHA]
-    if t < ipar[I_T_ON]:
+    alpha = sc.alpha
+    if t < par.t_on:
         status = STATUS_WARMUP
-        u = _prbs(cnt, par[P_DITHER_AMP])
+        u = _prbs(sc, par.dither_amp)
         alpha = 1.0
     else:
         designed, alpha, u, lam, lo, hi, feasible = pole_shift_control(
-            a, b, X, c, y_ref, par[P_UMIN], par[P_UMAX], par[P_ALPHA_MIN], par[P_ALPHA_MAX],
-            par[P_STAB_MARGIN], par[P_COND_MAX], ipar[I_TIE_BREAK], sc[S_ALPHA], omega, mwork,
-            pwork, zwork, design_work,
+            a, b, X, c, y_ref, par.u_min, par.u_max, par.alpha_min, par.alpha_max,
+            par.stab_margin, par.cond_max, par.tie_break, sc.alpha, omega, mwork, pwork, zwork,
+            design_work,
         )
         if designed:
             status = STATUS_ACTIVE
-            sc[S_LAMBDA] = lam
-            sc[S_LO] = lo
-            sc[S_HI] = hi
-            sc[S_HAS_GAINS] = 1.0
+            sc.lam = lam
+            sc.lo = lo
+            sc.hi = hi
+            sc.has_gains = 1
             if not feasible:
-                cnt[C_INFEASIBLE] += 1
+                sc.infeasible += 1
         else:
             status = STATUS_SINGULAR
-            cnt[C_SINGULAR] += 1
+            sc.singular += 1
             u = 0.0
-            if sc[S_HAS_GAINS] == 1.0:
+            if sc.has_gains == 1:
                 for i in range(m):
                     u += X[i] * omega[i]
-            u += _prbs(cnt, par[P_DITHER_AMP])
+            u += _prbs(sc, par.dither_amp)
     if not np.isfinite(u):
         u = 0.0
-    u = min(max(u, par[P_UMIN]), par[P_UMAX])
-    sc[S_Y_PRED] = c + b[0] * u
+    u = min(max(u, par.u_min), par.u_max)
+    sc.y_pred = c + b[0] * u
     push_history(uc_past, u)
     push_history(e_past, e)
     push_history(y_past, y)
-    sc[S_U] = u
-    sc[S_ALPHA] = alpha
-    cnt[C_SAMPLES] = t + 1
-    cnt[C_STATUS] = status
+    sc.u = u
+    sc.alpha = alpha
+    sc.samples = t + 1
+    sc.status = status
     return u
 
 
@@ -252,7 +263,7 @@ def _finite(value: float) -> bool:
 
 @dataclass(frozen=True)
 class STConfig:
-    """Parameters of the self-tuning controller; defaults from SPEC-ST section 9."""
+    """Parameters of the self-tuning controller; defaults from docs/CONTROLLER-SPEC.md section 9."""
 
     na: int = 3
     nb: int = 3
@@ -280,7 +291,7 @@ class STConfig:
     """Prefilter washout time constant T (T s / (1 + T s)); 0: none."""
     lowpass_hz: float = 0.0
     """Prefilter first-order low-pass corner; 0: none."""
-    ts: float = 0.02
+    ts: float = SAMPLE_TIME_S
     """Sample time, for discretising the prefilter (bilinear)."""
     freeze_ratio: float = 0.0
     """Disturbance guard: a prediction error beyond this many running RMS; 0: off."""
@@ -339,42 +350,81 @@ class STConfig:
                      f"theta0 must hold {self.na + self.nb} finite numbers")
 
 
+@dataclass(frozen=True)
+class KernelParams:
+    """``STConfig`` in the units ``st_step`` reads, the fields of its ``PARAMS`` record: the
+    prefilter as coefficients, the modes as codes, no covariance clamp as inf."""
+
+    u_min: float
+    u_max: float
+    p0: float
+    rho_init: float
+    rho0: float
+    rho_inf: float
+    beta0: float
+    n1_floor: float
+    trace_max: float
+    alpha_min: float
+    alpha_max: float
+    stab_margin: float
+    cond_max: float
+    dither_amp: float
+    f_b0: float
+    f_b1: float
+    f_b2: float
+    f_a1: float
+    f_a2: float
+    freeze_ratio: float
+    freeze_floor: float
+    na: int
+    nb: int
+    constrained: bool
+    beta_mode: int
+    constrain_after: int
+    t_on: int
+    tie_break: int
+    freeze_hold: int
+
+    @classmethod
+    def of(cls, cfg: STConfig) -> "KernelParams":
+        """The kernel's parameters of ``cfg`` (the fields of the same name copied)."""
+        f_b0, f_b1, f_b2, f_a1, f_a2 = prefilter_coefficients(cfg.washout_s, cfg.lowpass_hz,
+                                                              cfg.ts)
+        same = {f.name: getattr(cfg, f.name) for f in fields(cls) if hasattr(cfg, f.name)}
+        return cls(**{
+            **same, "trace_max": math.inf if cfg.trace_max is None else cfg.trace_max,
+            "beta_mode": BETA_MODES[cfg.beta_mode], "tie_break": TIE_BREAKS[cfg.tie_break],
+            "f_b0": f_b0, "f_b1": f_b1, "f_b2": f_b2, "f_a1": f_a1, "f_a2": f_a2})
+
+
+PARAMS = record_dtype(KernelParams)
+
+
 class SelfTuningController:
     """CRLS identifier + pole-shift law behind one ``step(y, y_ref) -> u`` call.
 
-    Keyword parameters and their defaults are those of SPEC-ST section 9 (see ``STConfig``).
+    Keyword parameters and their defaults are those of docs/CONTROLLER-SPEC.md section 9 (see
+    ``STConfig``).
     """
 
     def __init__(self, na: int = 3, nb: int = 3, u_min: float = -1.0, u_max: float = 1.0,
-                 **params: object) -> None:
-        self.config = STConfig(na=na, nb=nb, u_min=u_min, u_max=u_max, **params)
-        cfg = self.config
+                 **params: Any) -> None:
+        self.config = STConfig(na=na, nb=nb, u_min=u_min, u_max=u_max,
+                               **params)  # validated by STConfig at run time
         n = na + nb
         m = n - 1
         self._theta = np.zeros(n)
         self._P = np.zeros((n, n))
         self._past = np.zeros(n + (na - 1) + (nb - 1) + m)
-        self._sc = np.zeros(N_SC)
-        self._cnt = np.zeros(N_CNT, dtype=np.int64)
-        self._par = np.zeros(N_PAR)
-        self._par[[P_UMIN, P_UMAX, P_P0, P_RHO_INIT, P_RHO0, P_RHO_INF, P_BETA0]] = [
-            cfg.u_min, cfg.u_max, cfg.p0, cfg.rho_init, cfg.rho0, cfg.rho_inf, cfg.beta0]
-        self._par[[P_N1_FLOOR, P_TRACE_MAX, P_ALPHA_MIN, P_ALPHA_MAX, P_STAB_MARGIN]] = [
-            cfg.n1_floor, np.inf if cfg.trace_max is None else cfg.trace_max,
-            cfg.alpha_min, cfg.alpha_max, cfg.stab_margin]
-        self._par[[P_COND_MAX, P_DITHER_AMP]] = [cfg.cond_max, cfg.dither_amp]
-        self._par[P_F_B0 : P_F_A2 + 1] = prefilter_coefficients(cfg.washout_s, cfg.lowpass_hz,
-                                                                cfg.ts)
-        self._par[[P_FREEZE_RATIO, P_FREEZE_FLOOR]] = [cfg.freeze_ratio, cfg.freeze_floor]
-        self._ipar = np.array(
-            [na, nb, int(cfg.constrained), BETA_MODES[cfg.beta_mode], cfg.constrain_after,
-             cfg.t_on, TIE_BREAKS[cfg.tie_break], cfg.freeze_hold], dtype=np.int64)
+        self._sc = np.zeros(1, dtype=SCALARS)
+        self._par = make_record(PARAMS, asdict(KernelParams.of(self.config)))
         self._work = np.zeros(4 * n + 2 * m + 3 * na + 2)
         self._mwork = np.zeros((m, 4 * m))
         self._pwork = np.zeros((na + 2, na))
         self._zwork = np.zeros(na, dtype=np.complex128)
-        self._arrays = (self._theta, self._P, self._past, self._sc, self._cnt, self._par,
-                        self._ipar, self._work, self._mwork, self._pwork, self._zwork)
+        self._arrays = (self._theta, self._P, self._past, record_bytes(self._sc),
+                        record_bytes(self._par), self._work, self._mwork, self._pwork,
+                        self._zwork)
         self.reset()
 
     def reset(self) -> None:
@@ -383,11 +433,14 @@ class SelfTuningController:
         self._theta[:] = 0.0 if cfg.theta0 is None else np.asarray(cfg.theta0, dtype=float)
         self._P[:] = np.eye(self._theta.size) * cfg.p0
         self._past[:] = 0.0
-        self._sc[:] = 0.0
-        self._sc[[S_RHO, S_ALPHA, S_LAMBDA, S_LO, S_HI, S_EPS, S_BETA, S_Y_PRED]] = [
-            cfg.rho_init, 1.0, np.nan, np.nan, np.nan, np.nan, 1.0, np.nan]
-        self._cnt[:] = 0
-        self._cnt[C_PRBS] = _PRBS_SEED
+        sc = self._sc
+        sc[...] = 0
+        for name in ("lam", "lo", "hi", "eps", "y_pred"):
+            sc[name] = np.nan
+        sc["rho"] = cfg.rho_init
+        sc["alpha"] = 1.0
+        sc["beta"] = 1.0
+        sc["prbs"] = _PRBS_SEED
 
     def step(self, y: float, y_ref: float = 0.0, u_applied: float | None = None) -> float:
         """One sample: identify with y(t), return u(t) within [u_min, u_max].
@@ -398,7 +451,7 @@ class SelfTuningController:
         """
         has_applied = u_applied is not None
         return st_step(*self._arrays, float(y), float(y_ref),
-                       float(u_applied) if has_applied else 0.0, has_applied)
+                       0.0 if u_applied is None else float(u_applied), has_applied)
 
     @property
     def theta(self) -> np.ndarray:
@@ -413,42 +466,42 @@ class SelfTuningController:
     @property
     def alpha(self) -> float:
         """Pole-shift factor chosen at the last step (1 while warming up)."""
-        return float(self._sc[S_ALPHA])
+        return float(self._sc["alpha"][0])
 
     @property
     def alpha_bounds(self) -> tuple[float, float]:
         """Feasible alpha interval [lo, hi] of the last designed step (NaN before any)."""
-        return float(self._sc[S_LO]), float(self._sc[S_HI])
+        return float(self._sc["lo"][0]), float(self._sc["hi"][0])
 
     @property
     def u(self) -> float:
         """The output last returned."""
-        return float(self._sc[S_U])
+        return float(self._sc["u"][0])
 
     @property
     def rho(self) -> float:
         """Forgetting factor used at the last update."""
-        return float(self._sc[S_RHO])
+        return float(self._sc["rho"][0])
 
     @property
     def root_radius(self) -> float:
         """lambda: largest |pole| of the identified A at the last designed step."""
-        return float(self._sc[S_LAMBDA])
+        return float(self._sc["lam"][0])
 
     @property
     def prediction(self) -> float:
         """y_hat(t+1) predicted at the last step for the output then returned."""
-        return float(self._sc[S_Y_PRED])
+        return float(self._sc["y_pred"][0])
 
     @property
     def status(self) -> str:
         """What the last step did: warmup, active, singular or rejected."""
-        return STATUS_NAMES[int(self._cnt[C_STATUS])]
+        return STATUS_NAMES[self.status_code]
 
     @property
     def status_code(self) -> int:
         """The control frame's status code (``bridge.wire.CONTROL_STATUS``, 0-3)."""
-        return int(self._cnt[C_STATUS])
+        return int(self._sc["status"][0])
 
     @property
     def mode(self) -> tuple[float, float]:
@@ -473,4 +526,4 @@ class SelfTuningController:
     def counters(self) -> dict[str, int]:
         """Samples accepted, rejected, constraint firings, covariance resets, singular designs,
         steps where no alpha met the limits (u clipped)."""
-        return {name: int(self._cnt[i]) for i, name in enumerate(COUNTER_NAMES)}
+        return {name: int(self._sc[name][0]) for name in COUNTER_NAMES}

@@ -7,6 +7,8 @@ can be tried on it in batch, lockstep or real time.
 import numpy as np
 from numba import njit
 
+from bridge.wire import SAMPLE_TIME_S
+
 PAPER_A = (-2.54, 2.69, -1.05)
 """Eq. (21): open-loop poles 0.8213 and 0.8593 +- j0.7348 (|p| = 1.1307, unstable)."""
 PAPER_B = (0.5, 0.1, 0.25)
@@ -43,7 +45,7 @@ class ArmaPlant:
     measurement_names = ("y",)
 
     def __init__(self, a: tuple[float, ...] = PAPER_A, b: tuple[float, ...] = PAPER_B,
-                 noise: np.ndarray | None = None, dt: float = 0.02) -> None:
+                 noise: np.ndarray | None = None, dt: float = SAMPLE_TIME_S) -> None:
         self.a = np.asarray(a, dtype=np.float64)
         self.b = np.asarray(b, dtype=np.float64)
         if self.a.ndim != 1 or self.b.ndim != 1 or self.a.size == 0 or self.b.size == 0:

@@ -23,10 +23,17 @@ which makes the network solution nonlinear in V7 alone; it is solved in closed f
 
 State layout: machine k at ``k * N_STATES`` (``STATE_NAMES``), then the UPFC's ``N_UPFC``
 states at ``n_gen * N_STATES`` (``UPFC_STATE_NAMES``), present even when the UPFC is not.
+The states and outputs are indexed vectors (RK4 does arithmetic on them); the parameters are
+records read by name (``MachineParams``, ``UpfcParams``, ``TieParams``, ``LoadParams``).
 """
+
+import functools
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+
+from bridge.records import Record, record_dtype
 
 OMEGA_BASE = 2.0 * np.pi * 60.0
 
@@ -38,26 +45,6 @@ U_VDC, U_PM, U_QM, U_VM, U_XP, U_XQ, U_XV, U_XDC = range(8)
 N_UPFC = 8
 UPFC_STATE_NAMES = ("v_dc", "p_meas", "q_meas", "v7_meas", "x_p", "x_q", "x_v", "x_dc")
 
-# machine parameter columns
-(G_RA, G_XD, G_XQ, G_XD1, G_XQ1, G_X2, G_TD01, G_TQ01, G_TD02, G_TQ02, G_H, G_D,
- G_TR, G_TC, G_TB, G_KA, G_EMAX, G_EMIN, G_R, G_T1, G_T3, G_K2, G_K3, G_K4, G_T4, G_T5,
- G_T6, G_VREF, G_PREF, G_BASE, G_ASAT, G_BSAT, G_PSIT1, G_XL) = range(34)
-N_GPAR = 34
-
-# UPFC parameters
-(P_PRESENT, P_SERIES_ON, P_SHUNT_ON, P_XSE, P_XSH, P_KSE, P_KSH, P_HDC, P_GLOSS, P_PREF,
- P_QREF, P_VREF, P_VDCREF, P_KPP, P_KIP, P_KPQ, P_KIQ, P_KPV, P_KIV, P_KPDC, P_KIDC,
- P_VD0, P_VQ0, P_MSH0, P_DSH0, P_MSE_MAX, P_MSH_MAX, P_MSE_MIN, P_TM, P_U_LIMIT) = range(30)
-N_UPAR = 30
-
-# rows of the network solution the kernel reads (indices into the bus vector)
-R_BUS7, R_SERIES_OUT, R_BUS8, R_MID = range(4)
-"""bus 7, the series converter's line-side node (bus 7 itself without UPFC), bus 8, centre
-of circuit 7-8b; their branch data are in ``bpar``."""
-B_YA, B_BA, B_YB, B_BB = range(4)
-"""series admittance and total charging of circuit a (series node - 8) and of the first half
-of circuit b (7 - centre)."""
-
 # algebraic outputs of one evaluation (``alg``)
 (A_P78, A_Q78, A_PLINE, A_QLINE, A_V7, A_MSE, A_DSE, A_MSH, A_DSH, A_PSE, A_PSH,
  A_U) = range(12)
@@ -66,28 +53,180 @@ ALG_NAMES = ("p78", "q78", "p_line", "q_line", "v7", "m_se", "delta_se", "m_sh",
              "p_se", "p_sh", "u")
 
 
+@dataclass(frozen=True)
+class MachineParams:
+    """One machine with its exciter, governor and turbine, as the kernel reads it: per unit
+    on the machine's base, times in s. ``MACHINE_PARAMS`` is its record (one per machine)."""
+
+    row: int
+    """Its terminal bus in the bus vector."""
+    base: float
+    """Machine base over the network base (the stator's Norton admittance is base / (ra + j x2))."""
+    ra: float
+    xd: float
+    xq: float
+    xd1: float
+    xq1: float
+    x2: float
+    """x''d = x''q."""
+    td01: float
+    tq01: float
+    td02: float
+    tq02: float
+    h: float
+    """Inertia constant (s)."""
+    d: float
+    """Damping (pu torque per pu speed)."""
+    tr: float
+    tc: float
+    tb: float
+    ka: float
+    efd_max: float
+    efd_min: float
+    vref: float
+    """Exciter set point, the one that holds the operating point."""
+    droop: float
+    t1: float
+    t3: float
+    k2: float
+    k3: float
+    k4: float
+    t4: float
+    t5: float
+    t6: float
+    pref: float
+    """Governor set point (the machine's power at the operating point)."""
+    a_sat: float
+    """0 switches saturation off."""
+    b_sat: float
+    psi_t1: float
+    xl: float
+
+
+@dataclass(frozen=True)
+class UpfcParams:
+    """The UPFC and its Fig. 2 controls as the kernel reads them (pu on 100 MVA, v_dc on its
+    base); ``UPFC_PARAMS`` is its record. Without a UPFC every loop, reference and limit is 0
+    but k_se stays non-zero (the series law is still evaluated)."""
+
+    present: bool
+    series_on: bool
+    """The series PI loops act (a 0/1 factor on their output and integrators)."""
+    shunt_on: bool
+    x_se: float
+    x_sh: float
+    k_se: float
+    k_sh: float
+    h_dc: float
+    g_loss: float
+    t_meas: float
+    p_ref: float
+    q_ref: float
+    v_ref: float
+    v_dc_ref: float
+    kp_p: float
+    ki_p: float
+    kp_q: float
+    ki_q: float
+    kp_v: float
+    ki_v: float
+    kp_dc: float
+    ki_dc: float
+    v_d0: float
+    v_q0: float
+    m_sh0: float
+    delta_sh0: float
+    """The converters' injections at the operating point (held with their loops off)."""
+    m_se_min: float
+    m_se_max: float
+    m_sh_max: float
+    u_limit: float
+    """|u| the add-on may apply."""
+
+
+@dataclass(frozen=True)
+class TieParams:
+    """Where the kernel reads the network solution and the tie data that turn it into the
+    7-8 flows; one record per topology (an open circuit's admittance and charging are 0)."""
+
+    bus7: int
+    series_out: int
+    """The series converter's line-side node (bus 7 itself without UPFC)."""
+    bus8: int
+    mid: int
+    """The centre of circuit 7-8b."""
+    y_a: complex
+    b_a: float
+    """Series admittance and total charging of circuit a (series node - 8)."""
+    y_b: complex
+    b_b: float
+    """Series admittance and total charging of the first half of circuit b (7 - centre)."""
+
+
+@dataclass(frozen=True)
+class LoadParams:
+    """A constant-current load: I = i0 V / |V| drawn at bus vector entry ``row``, whose unit
+    injection is column ``column`` of Zc."""
+
+    row: int
+    column: int
+    i0: float
+
+
+MACHINE_PARAMS = record_dtype(MachineParams)
+UPFC_PARAMS = record_dtype(UpfcParams)
+TIE_PARAMS = record_dtype(TieParams)
+LOAD_PARAMS = record_dtype(LoadParams)
+
+
+def plant_params(machines: np.ndarray, upfc: np.ndarray, loads: np.ndarray) -> np.ndarray:
+    """The parameters a plant keeps whatever its topology, as one length-1 record: fields
+    ``machines`` (``MACHINE_PARAMS``, one per machine), ``upfc`` (``UPFC_PARAMS``) and ``loads``
+    (``LOAD_PARAMS``, one per constant-current load), copied from the arrays given.
+
+    One argument rather than three because numba types a structured array at every call
+    through a dictionary (a plain one through a table): about 0.12 us per argument, which with
+    four record arguments made a plant step 8 % slower (measured).
+    """
+    params = np.zeros(1, _plant_params_dtype(machines.shape[0], loads.shape[0]))
+    params["machines"][0] = machines
+    params["upfc"] = upfc
+    params["loads"][0] = loads
+    return params
+
+
+@functools.cache
+def _plant_params_dtype(n_machines: int, n_loads: int) -> np.dtype:
+    """One dtype object per shape, for the reason ``bridge.records.record_dtype`` gives (a new
+    one per plant made each later plant's steps microseconds slower, measured)."""
+    return np.dtype([("machines", MACHINE_PARAMS, (n_machines,)), ("upfc", UPFC_PARAMS),
+                     ("loads", LOAD_PARAMS, (n_loads,))], align=True)
+
+
 @njit(cache=True, nogil=True)
 def _clip(value, lo, hi):
     return min(max(value, lo), hi)
 
 
 @njit(cache=True, nogil=True)
-def saturation(p: np.ndarray, v: complex, i_mach: complex) -> float:
-    """Extra field excitation psi_I = A_sat exp(B_sat (psi_at - psi_T1)) on the d axis.
+def saturation(m: Record, v: complex, i_mach: complex) -> float:
+    """Extra field excitation psi_I = A_sat exp(B_sat (psi_at - psi_T1)) on the d axis of the
+    machine of record ``m`` (``MACHINE_PARAMS``).
 
     psi_at is the air-gap voltage behind the leakage reactance x_l (Kundur 1994, 3.8). The
     exponential is used for every psi_at (no knee at psi_T1), so f stays smooth; A_sat = 0
     switches saturation off.
     """
-    if p[G_ASAT] == 0.0:
+    if m.a_sat == 0.0:
         return 0.0
-    psi_at = abs(v + complex(p[G_RA], p[G_XL]) * i_mach)
-    return p[G_ASAT] * np.exp(p[G_BSAT] * (psi_at - p[G_PSIT1]))
+    psi_at = abs(v + complex(m.ra, m.xl) * i_mach)
+    return m.a_sat * np.exp(m.b_sat * (psi_at - m.psi_t1))
 
 
 @njit(cache=True, nogil=True)
-def converter_settings(x: np.ndarray, upar: np.ndarray, u: float, out: np.ndarray) -> None:
-    """The PI laws of Fig. 2: out = (m_se, delta_se, m_sh, delta_sh, m_se of the PI alone).
+def converter_settings(x: np.ndarray, p: Record, u: float, out: np.ndarray) -> None:
+    """The PI laws of Fig. 2: out = (m_se, delta_se, m_sh, delta_sh, m_se of the PI alone);
+    ``p`` is the UPFC's record (``UPFC_PARAMS``).
 
     Series: quadrature injection v_q from the line-power error, in-phase v_d from the
     reactive error, m_se = |v_d + j v_q| / (k_se v_dc) plus the add-on u (itself within
@@ -97,38 +236,32 @@ def converter_settings(x: np.ndarray, upar: np.ndarray, u: float, out: np.ndarra
     """
     base = x.shape[0] - N_UPFC
     v_dc = max(x[base + U_VDC], 1e-3)
-    series_on = upar[P_SERIES_ON]
-    v_q = upar[P_VQ0] + series_on * (upar[P_KPP] * (upar[P_PREF] - x[base + U_PM])
-                                     + x[base + U_XP])
-    v_d = upar[P_VD0] + series_on * (upar[P_KPQ] * (upar[P_QREF] - x[base + U_QM])
-                                     + x[base + U_XQ])
-    m_pi = abs(complex(v_d, v_q)) / (upar[P_KSE] * v_dc)
-    addon = _clip(u, -upar[P_U_LIMIT], upar[P_U_LIMIT])
-    out[0] = _clip(m_pi + addon, upar[P_MSE_MIN], upar[P_MSE_MAX])
+    series_on = p.series_on
+    v_q = p.v_q0 + series_on * (p.kp_p * (p.p_ref - x[base + U_PM]) + x[base + U_XP])
+    v_d = p.v_d0 + series_on * (p.kp_q * (p.q_ref - x[base + U_QM]) + x[base + U_XQ])
+    m_pi = abs(complex(v_d, v_q)) / (p.k_se * v_dc)
+    addon = _clip(u, -p.u_limit, p.u_limit)
+    out[0] = _clip(m_pi + addon, p.m_se_min, p.m_se_max)
     out[1] = np.arctan2(v_q, v_d)
     out[4] = m_pi
-    shunt_on = upar[P_SHUNT_ON]
-    m_sh = upar[P_MSH0] + shunt_on * (upar[P_KPV] * (upar[P_VREF] - x[base + U_VM])
-                                      + x[base + U_XV])
-    out[2] = _clip(m_sh, 0.0, upar[P_MSH_MAX])
-    out[3] = upar[P_DSH0] - shunt_on * (upar[P_KPDC] * (upar[P_VDCREF] - v_dc)
-                                        + x[base + U_XDC])
+    shunt_on = p.shunt_on
+    m_sh = p.m_sh0 + shunt_on * (p.kp_v * (p.v_ref - x[base + U_VM]) + x[base + U_XV])
+    out[2] = _clip(m_sh, 0.0, p.m_sh_max)
+    out[3] = p.delta_sh0 - shunt_on * (p.kp_dc * (p.v_dc_ref - v_dc) + x[base + U_XDC])
 
 
 @njit(cache=True, nogil=True)
-def _add_upfc(x, gpar, upar, Zc, rows, setting, v_bus):
+def _add_upfc(x, n_gen, p, Zc, r7, setting, v_bus):
     """Add the converters' response to v_bus (which holds every other injection's)."""
-    n_gen = gpar.shape[0]
     base = x.shape[0] - N_UPFC
     v_dc = x[base + U_VDC]
-    rho_se = setting[0] * upar[P_KSE] * v_dc * np.exp(1j * setting[1])
-    rho_sh = setting[2] * upar[P_KSH] * v_dc * np.exp(1j * setting[3])
+    rho_se = setting[0] * p.k_se * v_dc * np.exp(1j * setting[1])
+    rho_sh = setting[2] * p.k_sh * v_dc * np.exp(1j * setting[3])
     c_sh = n_gen  # column: unit injection at bus 7
     c_se = n_gen + 1  # column: unit injection at the series node
-    r7 = rows[R_BUS7]
     # per unit of V7/|V7|: the bus-vector response to each converter
-    g_se = rho_se / complex(0.0, upar[P_XSE])
-    g_sh = rho_sh / complex(0.0, upar[P_XSH])
+    g_se = rho_se / complex(0.0, p.x_se)
+    g_sh = rho_sh / complex(0.0, p.x_sh)
     w = Zc[r7, c_sh] * g_sh + (Zc[r7, c_se] - Zc[r7, c_sh]) * g_se
     a = v_bus[r7]
     mag = w.real + np.sqrt(max(abs(a) ** 2 - w.imag ** 2, 0.0))
@@ -141,57 +274,60 @@ def _add_upfc(x, gpar, upar, Zc, rows, setting, v_bus):
 
 
 @njit(cache=True, nogil=True)
-def solve_network(x: np.ndarray, gpar: np.ndarray, upar: np.ndarray, Zc: np.ndarray,
-                  rows: np.ndarray, lpar: np.ndarray, setting: np.ndarray, cwork: np.ndarray,
+def solve_network(x: np.ndarray, machines: np.ndarray, p: Record, Zc: np.ndarray, r7: int,
+                  loads: np.ndarray, setting: np.ndarray, cwork: np.ndarray,
                   v_bus: np.ndarray) -> complex:
     """Bus voltages for the present state and converter settings; returns the series voltage.
 
     V = Zc I with I the machines' Norton currents, the shunt converter's V_sh / (j x_sh) at bus
-    7, the series converter's -+ V_se / (j x_se) at bus 7 and its line node, and the
-    constant-current part of the loads. Both converter voltages are rho V7 / |V7| (rho fixed
-    by m, delta, v_dc), so V7 = A + w V7 / |V7| with A from every other injection and w the sum
-    of rho times the Z couplings: |V7| = Re w + sqrt(|A|^2 - (Im w)^2), V7 = A |V7| / (|V7| - w),
-    exact. Constant-current loads (I = i0 V/|V| drawn at their buses; ``lpar`` rows
-    [bus row, Zc column, i0]) make A depend on the load-bus angles: a fixed-point iteration
-    on those angles, started from the machines-only solution, converges to 1e-14.
+    7 (bus vector entry ``r7``), the series converter's -+ V_se / (j x_se) at bus 7 and its
+    line node, and the constant-current part of the loads. Both converter voltages are
+    rho V7 / |V7| (rho fixed by m, delta, v_dc), so V7 = A + w V7 / |V7| with A from every
+    other injection and w the sum of rho times the Z couplings:
+    |V7| = Re w + sqrt(|A|^2 - (Im w)^2), V7 = A |V7| / (|V7| - w), exact. Constant-current
+    loads (``loads``, ``LOAD_PARAMS`` records) make A depend on the load-bus angles: a
+    fixed-point iteration on those angles, started from the machines-only solution, converges
+    to 1e-14. ``p`` is the UPFC's record.
     ``cwork`` (complex) holds E'' of each machine first (read by ``evaluate``), then scratch.
     """
-    n_gen = gpar.shape[0]
+    n_gen = machines.shape[0]
     n_bus = v_bus.shape[0]
-    n_loads = lpar.shape[0]
+    n_loads = loads.shape[0]
     for i in range(n_bus):
         v_bus[i] = 0.0
     for k in range(n_gen):
         o = k * N_STATES
+        m = machines[k]
         e = complex(x[o + ED2], x[o + EQ2]) * np.exp(1j * (x[o + DELTA] - 0.5 * np.pi))
         cwork[k] = e
-        i_norton = e * gpar[k, G_BASE] / complex(gpar[k, G_RA], gpar[k, G_X2])
+        i_norton = e * m.base / complex(m.ra, m.x2)
         for i in range(n_bus):
             v_bus[i] += Zc[i, k] * i_norton
-    present = upar[P_PRESENT] != 0.0
+    present = p.present
     if n_loads == 0:
-        return _add_upfc(x, gpar, upar, Zc, rows, setting, v_bus) if present else 0.0
+        return _add_upfc(x, n_gen, p, Zc, r7, setting, v_bus) if present else 0.0
     v_machines = cwork[n_gen : n_gen + n_bus]
     units = cwork[n_gen + n_bus : n_gen + n_bus + n_loads]
     for i in range(n_bus):
         v_machines[i] = v_bus[i]
     for k in range(n_loads):
-        v = v_bus[int(lpar[k, 0])]
+        v = v_bus[loads[k].row]
         units[k] = v / abs(v)
     v_se = 0.0j
     for _ in range(100):
         for i in range(n_bus):
             v_bus[i] = v_machines[i]
         for k in range(n_loads):
-            col = int(lpar[k, 1])
-            draw = -lpar[k, 2] * units[k]
+            load = loads[k]
+            col = load.column
+            draw = -load.i0 * units[k]
             for i in range(n_bus):
                 v_bus[i] += Zc[i, col] * draw
         if present:
-            v_se = _add_upfc(x, gpar, upar, Zc, rows, setting, v_bus)
+            v_se = _add_upfc(x, n_gen, p, Zc, r7, setting, v_bus)
         change = 0.0
         for k in range(n_loads):
-            v = v_bus[int(lpar[k, 0])]
+            v = v_bus[loads[k].row]
             new = v / abs(v)
             change = max(change, abs(new - units[k]))
             units[k] = new
@@ -201,80 +337,84 @@ def solve_network(x: np.ndarray, gpar: np.ndarray, upar: np.ndarray, Zc: np.ndar
 
 
 @njit(cache=True, nogil=True)
-def evaluate(x: np.ndarray, gpar: np.ndarray, upar: np.ndarray, Zc: np.ndarray,
-             rows: np.ndarray, bpar: np.ndarray, lpar: np.ndarray, u: float, dx: np.ndarray,
-             cwork: np.ndarray, v_bus: np.ndarray, setting: np.ndarray,
+def evaluate(x: np.ndarray, params: np.ndarray, Zc: np.ndarray, tie: np.ndarray, u: float,
+             dx: np.ndarray, cwork: np.ndarray, v_bus: np.ndarray, setting: np.ndarray,
              alg: np.ndarray) -> None:
     """dx = f(x, u) with the network solved; ``alg`` receives the outputs named in ALG_NAMES.
 
-    ``rows`` = [bus 7, series node, bus 8, centre of 7-8b, generator buses...] as indices into
-    the bus vector; ``setting`` is a 5-float scratch for the converter settings.
+    ``params`` is the plant's ``plant_params`` and ``tie`` the topology's ``TIE_PARAMS``, both
+    of length 1 (numba passes an array faster than a record); ``setting`` is a 5-float
+    scratch for the converter settings.
     """
-    converter_settings(x, upar, u, setting)
-    v_se = solve_network(x, gpar, upar, Zc, rows, lpar, setting, cwork, v_bus)
-    n_gen = gpar.shape[0]
+    machines = params[0].machines
+    loads = params[0].loads
+    p = params[0].upfc
+    t = tie[0]
+    converter_settings(x, p, u, setting)
+    v_se = solve_network(x, machines, p, Zc, t.bus7, loads, setting, cwork, v_bus)
+    n_gen = machines.shape[0]
     for k in range(n_gen):
         o = k * N_STATES
-        p = gpar[k]
-        v = v_bus[rows[4 + k]]
-        i_mach = (cwork[k] - v) / complex(p[G_RA], p[G_X2])
+        m = machines[k]
+        v = v_bus[m.row]
+        i_mach = (cwork[k] - v) / complex(m.ra, m.x2)
         i_dq = i_mach * np.exp(-1j * (x[o + DELTA] - 0.5 * np.pi))
         i_d = i_dq.real
         i_q = i_dq.imag
         te = x[o + ED2] * i_d + x[o + EQ2] * i_q
-        err = p[G_VREF] - x[o + VM]
-        lead_lag = x[o + XLL] + p[G_TC] / p[G_TB] * (err - x[o + XLL])
-        efd = _clip(p[G_KA] * lead_lag, p[G_EMIN], p[G_EMAX])
-        dx[o + VM] = (abs(v) - x[o + VM]) / p[G_TR]
-        dx[o + XLL] = (err - x[o + XLL]) / p[G_TB]
+        err = m.vref - x[o + VM]
+        lead_lag = x[o + XLL] + m.tc / m.tb * (err - x[o + XLL])
+        efd = _clip(m.ka * lead_lag, m.efd_min, m.efd_max)
+        dx[o + VM] = (abs(v) - x[o + VM]) / m.tr
+        dx[o + XLL] = (err - x[o + XLL]) / m.tb
         dx[o + DELTA] = OMEGA_BASE * (x[o + OMEGA] - 1.0)
-        tm = x[o + Z1] * p[G_K2] + x[o + Z2] * p[G_K3] + x[o + Z3] * p[G_K4]
-        dx[o + OMEGA] = (tm - te - p[G_D] * (x[o + OMEGA] - 1.0)) / (2.0 * p[G_H])
-        dx[o + EQ1] = (efd - x[o + EQ1] - (p[G_XD] - p[G_XD1]) * i_d
-                       - saturation(p, v, i_mach)) / p[G_TD01]
-        dx[o + ED1] = (-x[o + ED1] + (p[G_XQ] - p[G_XQ1]) * i_q) / p[G_TQ01]
-        dx[o + EQ2] = (x[o + EQ1] - x[o + EQ2] - (p[G_XD1] - p[G_X2]) * i_d) / p[G_TD02]
-        dx[o + ED2] = (x[o + ED1] - x[o + ED2] + (p[G_XQ1] - p[G_X2]) * i_q) / p[G_TQ02]
-        demand = p[G_PREF] - (x[o + OMEGA] - 1.0) / p[G_R]
-        dx[o + XG1] = (demand - x[o + XG1]) / p[G_T1]
-        dx[o + XG2] = (x[o + XG1] - x[o + XG2]) / p[G_T3]
-        dx[o + Z1] = (x[o + XG2] - x[o + Z1]) / p[G_T4]
-        dx[o + Z2] = (x[o + Z1] - x[o + Z2]) / p[G_T5]
-        dx[o + Z3] = (x[o + Z2] - x[o + Z3]) / p[G_T6]
+        tm = x[o + Z1] * m.k2 + x[o + Z2] * m.k3 + x[o + Z3] * m.k4
+        dx[o + OMEGA] = (tm - te - m.d * (x[o + OMEGA] - 1.0)) / (2.0 * m.h)
+        dx[o + EQ1] = (efd - x[o + EQ1] - (m.xd - m.xd1) * i_d
+                       - saturation(m, v, i_mach)) / m.td01
+        dx[o + ED1] = (-x[o + ED1] + (m.xq - m.xq1) * i_q) / m.tq01
+        dx[o + EQ2] = (x[o + EQ1] - x[o + EQ2] - (m.xd1 - m.x2) * i_d) / m.td02
+        dx[o + ED2] = (x[o + ED1] - x[o + ED2] + (m.xq1 - m.x2) * i_q) / m.tq02
+        demand = m.pref - (x[o + OMEGA] - 1.0) / m.droop
+        dx[o + XG1] = (demand - x[o + XG1]) / m.t1
+        dx[o + XG2] = (x[o + XG1] - x[o + XG2]) / m.t3
+        dx[o + Z1] = (x[o + XG2] - x[o + Z1]) / m.t4
+        dx[o + Z2] = (x[o + Z1] - x[o + Z2]) / m.t5
+        dx[o + Z3] = (x[o + Z2] - x[o + Z3]) / m.t6
     # the tie flow out of bus 7: circuit a (through the series converter) plus circuit b
-    v7 = v_bus[rows[R_BUS7]]
-    v_out = v_bus[rows[R_SERIES_OUT]]
-    i_line = (bpar[B_YA] + 0.5j * bpar[B_BA].real) * v_out - bpar[B_YA] * v_bus[rows[R_BUS8]]
-    i_b = (bpar[B_YB] + 0.5j * bpar[B_BB].real) * v7 - bpar[B_YB] * v_bus[rows[R_MID]]
+    v7 = v_bus[t.bus7]
+    v_out = v_bus[t.series_out]
+    i_line = (t.y_a + 0.5j * t.b_a) * v_out - t.y_a * v_bus[t.bus8]
+    i_b = (t.y_b + 0.5j * t.b_b) * v7 - t.y_b * v_bus[t.mid]
     s_line = v_out * np.conj(i_line)
     s78 = v7 * np.conj(i_line + i_b)
     base = x.shape[0] - N_UPFC
     p_se = 0.0
     p_sh = 0.0
-    if upar[P_PRESENT] != 0.0:
+    if p.present:
         v_dc = x[base + U_VDC]
-        v_sh = setting[2] * upar[P_KSH] * v_dc * np.exp(1j * setting[3]) * (v7 / abs(v7))
-        i_sh = (v7 - v_sh) / complex(0.0, upar[P_XSH])
+        v_sh = setting[2] * p.k_sh * v_dc * np.exp(1j * setting[3]) * (v7 / abs(v7))
+        i_sh = (v7 - v_sh) / complex(0.0, p.x_sh)
         p_se = (v_se * np.conj(i_line)).real
         p_sh = (v_sh * np.conj(i_sh)).real
-        t_m = upar[P_TM]
-        dx[base + U_VDC] = (p_sh - p_se - upar[P_GLOSS] * v_dc * v_dc) / (
-            2.0 * upar[P_HDC] * max(v_dc, 1e-3))
+        t_m = p.t_meas
+        dx[base + U_VDC] = (p_sh - p_se - p.g_loss * v_dc * v_dc) / (
+            2.0 * p.h_dc * max(v_dc, 1e-3))
         dx[base + U_PM] = (s_line.real - x[base + U_PM]) / t_m
         dx[base + U_QM] = (s_line.imag - x[base + U_QM]) / t_m
         dx[base + U_VM] = (abs(v7) - x[base + U_VM]) / t_m
-        dx[base + U_XP] = upar[P_SERIES_ON] * upar[P_KIP] * (upar[P_PREF] - x[base + U_PM])
-        dx[base + U_XQ] = upar[P_SERIES_ON] * upar[P_KIQ] * (upar[P_QREF] - x[base + U_QM])
+        dx[base + U_XP] = p.series_on * p.ki_p * (p.p_ref - x[base + U_PM])
+        dx[base + U_XQ] = p.series_on * p.ki_q * (p.q_ref - x[base + U_QM])
         # anti-windup: at a modulation limit, stop integrating in the direction that presses it
-        v_q = upar[P_VQ0] + x[base + U_XP]
-        v_d = upar[P_VD0] + x[base + U_XQ]
+        v_q = p.v_q0 + x[base + U_XP]
+        v_d = p.v_d0 + x[base + U_XQ]
         growing = v_d * dx[base + U_XQ] + v_q * dx[base + U_XP] > 0.0
-        if (setting[4] >= upar[P_MSE_MAX] and growing) or (
-                setting[4] <= upar[P_MSE_MIN] and not growing):
+        if (setting[4] >= p.m_se_max and growing) or (
+                setting[4] <= p.m_se_min and not growing):
             dx[base + U_XP] = 0.0
             dx[base + U_XQ] = 0.0
-        dx[base + U_XV] = upar[P_SHUNT_ON] * upar[P_KIV] * (upar[P_VREF] - x[base + U_VM])
-        dx[base + U_XDC] = upar[P_SHUNT_ON] * upar[P_KIDC] * (upar[P_VDCREF] - v_dc)
+        dx[base + U_XV] = p.shunt_on * p.ki_v * (p.v_ref - x[base + U_VM])
+        dx[base + U_XDC] = p.shunt_on * p.ki_dc * (p.v_dc_ref - v_dc)
     else:
         for i in range(N_UPFC):
             dx[base + i] = 0.0
@@ -290,14 +430,13 @@ def evaluate(x: np.ndarray, gpar: np.ndarray, upar: np.ndarray, Zc: np.ndarray,
     alg[A_PSE] = p_se
     alg[A_PSH] = p_sh
     # the add-on input that the modulation limits let through
-    alg[A_U] = setting[0] - _clip(setting[4], upar[P_MSE_MIN], upar[P_MSE_MAX])
+    alg[A_U] = setting[0] - _clip(setting[4], p.m_se_min, p.m_se_max)
 
 
 @njit(cache=True, nogil=True)
-def rk4_step(x: np.ndarray, dt: float, gpar: np.ndarray, upar: np.ndarray, Zc: np.ndarray,
-             rows: np.ndarray, bpar: np.ndarray, lpar: np.ndarray, u: float, work: np.ndarray,
-             cwork: np.ndarray, v_bus: np.ndarray, setting: np.ndarray, alg: np.ndarray,
-             alg_start: np.ndarray) -> None:
+def rk4_step(x: np.ndarray, dt: float, params: np.ndarray, Zc: np.ndarray, tie: np.ndarray,
+             u: float, work: np.ndarray, cwork: np.ndarray, v_bus: np.ndarray,
+             setting: np.ndarray, alg: np.ndarray, alg_start: np.ndarray) -> None:
     """Advance x by dt (classical RK4, network solved at every stage) under input u.
 
     ``alg_start`` receives the algebraic outputs at the step's start state: the measurement
@@ -309,34 +448,32 @@ def rk4_step(x: np.ndarray, dt: float, gpar: np.ndarray, upar: np.ndarray, Zc: n
     k3 = work[2]
     k4 = work[3]
     xs = work[4]
-    evaluate(x, gpar, upar, Zc, rows, bpar, lpar, u, k1, cwork, v_bus, setting, alg)
+    evaluate(x, params, Zc, tie, u, k1, cwork, v_bus, setting, alg)
     for i in range(alg.shape[0]):
         alg_start[i] = alg[i]
     for i in range(n):
         xs[i] = x[i] + 0.5 * dt * k1[i]
-    evaluate(xs, gpar, upar, Zc, rows, bpar, lpar, u, k2, cwork, v_bus, setting, alg)
+    evaluate(xs, params, Zc, tie, u, k2, cwork, v_bus, setting, alg)
     for i in range(n):
         xs[i] = x[i] + 0.5 * dt * k2[i]
-    evaluate(xs, gpar, upar, Zc, rows, bpar, lpar, u, k3, cwork, v_bus, setting, alg)
+    evaluate(xs, params, Zc, tie, u, k3, cwork, v_bus, setting, alg)
     for i in range(n):
         xs[i] = x[i] + dt * k3[i]
-    evaluate(xs, gpar, upar, Zc, rows, bpar, lpar, u, k4, cwork, v_bus, setting, alg)
+    evaluate(xs, params, Zc, tie, u, k4, cwork, v_bus, setting, alg)
     for i in range(n):
         x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 @njit(cache=True, nogil=True)
-def rk4_run(n: int, x: np.ndarray, dt: float, gpar: np.ndarray, upar: np.ndarray,
-            Zc: np.ndarray, rows: np.ndarray, bpar: np.ndarray, lpar: np.ndarray, u: float,
-            work: np.ndarray, cwork: np.ndarray, v_bus: np.ndarray, setting: np.ndarray,
-            alg: np.ndarray, alg_start: np.ndarray, out: np.ndarray, at: int,
-            angle_rows: np.ndarray) -> None:
+def rk4_run(n: int, x: np.ndarray, dt: float, params: np.ndarray, Zc: np.ndarray,
+            tie: np.ndarray, u: float, work: np.ndarray, cwork: np.ndarray, v_bus: np.ndarray,
+            setting: np.ndarray, alg: np.ndarray, alg_start: np.ndarray, out: np.ndarray,
+            at: int, angle_rows: np.ndarray) -> None:
     """``n`` calls of ``rk4_step`` in one (a batch driver's stretch without events or ambient
     updates), recording each step's start-of-step P78 and add-on input and the rotor angle
     of ``angle_rows[0]`` less that of ``angle_rows[1]`` at its end into out[at + k]."""
     for k in range(n):
-        rk4_step(x, dt, gpar, upar, Zc, rows, bpar, lpar, u, work, cwork, v_bus, setting,
-                 alg, alg_start)
+        rk4_step(x, dt, params, Zc, tie, u, work, cwork, v_bus, setting, alg, alg_start)
         out[at + k, 0] = alg_start[A_P78]
         out[at + k, 1] = alg_start[A_U]
         out[at + k, 2] = x[angle_rows[0]] - x[angle_rows[1]]

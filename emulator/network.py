@@ -24,7 +24,8 @@ class NetworkDataError(ValueError):
 
 
 def load_reference_data() -> dict:
-    """The published system data shipped with the package (a copy of shared/data)."""
+    """The published system data (Kundur 1994, Example 12.6, and its power flow), shipped with
+    the package."""
     text = resources.files("emulator").joinpath("data/kundur_two_area.json").read_text()
     return json.loads(text)
 

@@ -17,26 +17,27 @@ control that answers it; the trajectory equals the batch run's bit for bit.
 
 import queue
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import zenoh
 
-from bridge.clock import PacingClock, prepare_loop, realtime_setup
+from bridge.clock import PacingClock
 from bridge.delay import DelayLine
+from bridge.entities import EMULATOR, legends
 from bridge.runtime import (
     NewestFrame,
+    PacedProcess,
     PeerMissingError,
     PeerWatch,
-    ProgressWriter,
-    StopFlag,
-    guarded,
+    ProcessOptions,
+    StalePeriods,
+    Watchdog,
     wait_for,
 )
-from bridge.session import SessionOptions, realtime_publisher
-from bridge.stats import MissCounter, OutputError, Series, format_table, write_json
-from bridge.telemetry import Telemetry
+from bridge.session import realtime_publisher
+from bridge.stats import OutputError, Timings
 from bridge.wire import (
     EVENT_NAMES,
     EVENT_OVERRUN_REANCHOR,
@@ -49,6 +50,7 @@ from bridge.wire import (
     KIND_CTRL,
     LAYOUT_SISO,
     LAYOUT_TWO_AREA,
+    SAMPLE_TIME_S,
     Frame,
     FrameDecoder,
     Keys,
@@ -63,103 +65,81 @@ from emulator.two_area import TwoAreaPlant, plant_setting
 STOP_REPEATS = 3
 """How many times the stop event goes out (a lost one made the controller wait for a restart:
 seen once in nine runs at 1 % loss over UDP)."""
-CONTROLLER_TS = 0.02
-"""The add-on's sample time: the watchdog and lockstep count in these periods."""
 _PUBLISHED_KEEP = 4096
 ANSWER_WINDOW_SISO_S = 0.005
 """Default wait for the answer, for a plant that steps at the controller's rate."""
 WRITE_SLACK_S = 0.0006
 """A slice of the recording or stats writes (at most 0.5 ms) starts only with this much of
 the step left."""
+_WRITE_SLACK_NS = round(WRITE_SLACK_S * 1e9)
+TIMING = ("wake_jitter", "compute", "loop_latency", "control_age")
+"""The timing series, by their names in the stats file."""
 
 
-@dataclass
-class EmulatorOptions:
+@dataclass(kw_only=True)
+class EmulatorOptions(ProcessOptions):
     scenario: str
-    out: Path
-    prefix: str
-    run_id: str
-    session: SessionOptions
     duration: float = 20.0
     dt: float = 1e-3
-    mode: str = "realtime"
     publish_every: int = 1
     watchdog_periods: int = 3
     max_catchup: int = 5
     record_every: int = 10
-    wait_peer_s: float = 20.0
     seed: int = 1
-    priority: int | None = None
-    cpu: int | None = None
-    lock_memory: bool = False
-    setting: str = "pi+st"
+    controller: str = "pi+st"
+    """The plant's UPFC control setting (the add-on's input comes over the wire)."""
     ambient: bool = False
     """Switch ambient excitation on (the scenario's own settings, or the defaults)."""
     ambient_seed: int | None = None
     answer_window: float | None = None
-    warnings: list = field(default_factory=list)
-    viewer: str | None = None
-    """Also stream the recording to a live Rerun viewer at this gRPC URL."""
-    delay_s: float = 0.0
+    delay: float = 0.0
     """Added transport delay of each control (plant seconds; bridge.delay)."""
-    jitter_s: float = 0.0
+    delay_jitter: float = 0.0
     delay_seed: int = 1
-    meas_delay_s: float = 0.0
+    meas_delay: float = 0.0
     """Added transport delay of each published measurement (plant seconds)."""
-    meas_jitter_s: float = 0.0
+    meas_delay_jitter: float = 0.0
 
 
 def build_plant(options: EmulatorOptions):
     """(plant, layout, steps) for the scenario: ``siso`` or a two-area scenario."""
     if options.scenario == "siso":
-        n = round(options.duration / CONTROLLER_TS)
+        n = round(options.duration / SAMPLE_TIME_S)
         return SisoRig(n, seed=options.seed), LAYOUT_SISO, n
     scenario = load_scenario(options.scenario)
     if options.ambient or options.ambient_seed is not None:
         scenario = with_ambient(scenario, options.ambient_seed)
-    plant = TwoAreaPlant(scenario.condition, plant_setting(options.setting), options.dt,
+    plant = TwoAreaPlant(scenario.condition, plant_setting(options.controller), options.dt,
                          events=scenario.events, ambient=scenario.ambient)
     return plant, LAYOUT_TWO_AREA, round(options.duration / options.dt)
 
 
-class Emulator:
-    def __init__(self, options: EmulatorOptions) -> None:
-        self.o = options
-        self.plant, self.layout, self.n_steps = build_plant(options)
-        self.every = max(1, round(CONTROLLER_TS / self.plant.dt))
-        self.delay = DelayLine.of_seconds(options.delay_s, options.jitter_s, self.plant.dt,
-                                          options.delay_seed)
-        self.meas_delay = DelayLine.of_seconds(options.meas_delay_s, options.meas_jitter_s,
-                                               self.plant.dt, options.delay_seed + 1)
-        self._first_values: tuple | None = None
-        self.keys = Keys(options.prefix)
-        self.stop = StopFlag()
-        capacity = self.n_steps + 16
-        self.jitter = Series(capacity)
-        self.compute = Series(capacity)
-        self.latency = Series(capacity)
-        self.control_age = Series(capacity)
-        self.deadline = MissCounter()
-        self.published: dict[int, int] = {}
+class Outbox:
+    """The emulator's frames out, each stream numbered: measurements (through their added
+    delay) and events. It remembers when each recent measurement went out: a control that
+    answers none of them is foreign, and an answer's arrival gives the loop latency."""
+
+    def __init__(self, layout: int, meas_delay: DelayLine) -> None:
+        self.layout = layout
+        self.meas_delay = meas_delay
+        self.sent_ns: dict[int, int] = {}
         self.meas_seq = 0
         self.event_seq = 0
-        self.skipped_steps = 0
-        self.reanchors = 0
-        self.stale_periods = 0
-        self.watchdog_trips = 0
-        self.controller_appearances = 0
-        self.started_ns = 0
-        self.controls_applied = 0
-        self.steps_done = 0
-        self.trajectory = np.full((self.n_steps, len(self.plant.measurement()) + 2), np.nan)
+        self._first_values: tuple | None = None
+        self._meas: zenoh.Publisher | None = None
+        self._events: zenoh.Publisher | None = None
 
-    # --- wire -------------------------------------------------------------------------
-    def _check_control(self, frame: Frame) -> str | None:
-        return None if frame.answers in self.published else "unknown_answer"
+    def connect(self, session: zenoh.Session, keys: Keys, lossless: bool) -> None:
+        self._meas = realtime_publisher(session, keys.meas, lossless=lossless)
+        self._events = realtime_publisher(session, keys.event, lossless=lossless)
 
-    def _publish_meas(self, sample: bool, k: int) -> int:
-        measured = self.plant.measurement()
-        values = (*self.plant.controller_inputs(measured), *measured)
+    def check(self, frame: Frame) -> str | None:
+        """The control frames' check (``FrameDecoder.decode``)."""
+        return None if frame.answers in self.sent_ns else "unknown_answer"
+
+    def measurement(self, k: int, plant_time: float, values: tuple, sample: bool) -> int:
+        """Publish step ``k``'s values (or the delayed ones due); returns the sequence."""
+        assert self._meas is not None, "connect() comes before the first measurement"
         if self._first_values is None:
             self._first_values = values
         self.meas_delay.push(k, values)
@@ -168,92 +148,178 @@ class Emulator:
         now = time.monotonic_ns()
         # known before it is sent: the answer can arrive (on Zenoh's thread) before put()
         # returns here, and was then rejected as answering nothing (lockstep stalled on it)
-        self.published[seq] = now
-        self.published.pop(seq - _PUBLISHED_KEEP, None)
-        self.meas_pub.put(encode_meas(seq, self.plant.time, now, values, self.layout,
-                                      FLAG_SAMPLE if sample else 0))
+        self.sent_ns[seq] = now
+        self.sent_ns.pop(seq - _PUBLISHED_KEEP, None)
+        self._meas.put(encode_meas(seq, plant_time, now, values, self.layout,
+                                   FLAG_SAMPLE if sample else 0))
         self.meas_seq += 1
         return seq
 
-    def _event(self, code: int, value: float = 0.0) -> None:
-        """Publish an event and note it in the recording (and so in the viewer's log)."""
+    def event(self, plant_time: float, code: int, value: float = 0.0) -> int:
+        """Publish an event; returns its send time."""
+        assert self._events is not None, "connect() comes before the first event"
         now = time.monotonic_ns()
-        self.event_pub.put(encode_event(self.event_seq, self.plant.time, now, code, value))
+        self._events.put(encode_event(self.event_seq, plant_time, now, code, value))
         self.event_seq += 1
-        self._note(f"{EVENT_NAMES[code]}" + (f" ({value:g})" if value else ""), now)
+        return now
 
-    def _publish_stop(self, repeats: int = STOP_REPEATS) -> None:
+    def stops(self, plant_time: float, repeats: int) -> None:
         """The stop event (again): on a lossy link the one frame that ends the controller's
         run is sent a few times (the controller takes the first; the rest are duplicates)."""
         for _ in range(repeats):
-            self.event_pub.put(encode_event(self.event_seq, self.plant.time,
-                                            time.monotonic_ns(), EVENT_STOP, 0.0))
-            self.event_seq += 1
+            self.event(plant_time, EVENT_STOP)
+
+
+class Overruns:
+    """The overrun policy's count: a step that ends more than ``max_catchup`` steps behind
+    re-anchors the grid, skipping the steps missed in wall time."""
+
+    def __init__(self, max_catchup: int, dt: float) -> None:
+        self.max_catchup = max_catchup
+        self._step_ns = round(dt * 1e9)
+        self.reanchors = 0
+        self.skipped = 0
+
+    def skip(self, done_ns: int, deadline_ns: int) -> int:
+        """Steps to skip for a step done at ``done_ns``, late for ``deadline_ns`` (0: catch
+        up)."""
+        behind = (done_ns - deadline_ns) // self._step_ns
+        if behind <= self.max_catchup:
+            return 0
+        self.reanchors += 1
+        self.skipped += behind
+        return behind
+
+
+@dataclass(slots=True)
+class _Pace:
+    """What the real-time loop carries from step to step."""
+
+    clock: PacingClock
+    window_ns: int
+    """How long a sample step waits for its answer (``_answer_window``)."""
+    applied_seq: int = -1
+    """The control frame applied last: another sequence number is a fresh control."""
+    latency_us: float = 0.0
+    """Of the control applied last (the telemetry holds it between controls)."""
+
+
+@dataclass(slots=True)
+class _Step:
+    """One real-time step's instants (monotonic ns), handed from phase to phase."""
+
+    k: int
+    late_ns: int
+    woke_ns: int
+    sample: bool
+    """A controller sample instant."""
+    published: int = -1
+    """The measurement published (its sequence), or -1."""
+    waited_ns: int = 0
+    applying_ns: int = 0
+
+
+class Emulator(PacedProcess[EmulatorOptions]):
+    role = EMULATOR
+
+    def __init__(self, options: EmulatorOptions) -> None:
+        self.plant, self.layout, self.n_steps = build_plant(options)
+        super().__init__(options, Timings(self.n_steps + 16, TIMING))
+        dt = self.plant.dt
+        self.every = max(1, round(SAMPLE_TIME_S / dt))
+        self.outbox = Outbox(self.layout, DelayLine.of_seconds(
+            options.meas_delay, options.meas_delay_jitter, dt, options.delay_seed + 1))
+        self.decoder = FrameDecoder(KIND_CTRL)
+        self.delay = DelayLine.of_seconds(options.delay, options.delay_jitter, dt,
+                                          options.delay_seed)
+        self.watchdog = Watchdog(options.watchdog_periods, SAMPLE_TIME_S)
+        self.stale = StalePeriods(self.every)
+        self.overruns = Overruns(options.max_catchup, dt)
+        self.controls_applied = 0
+        self.controller_appearances = 0
+        self.events_announced = 0
+        """The plant's scenario events published so far."""
+        self.steps_done = 0
+        self.trajectory = np.full((self.n_steps, len(self.plant.measurement()) + 2), np.nan)
+
+    def _legends(self) -> dict[str, list[str]]:
+        return legends(self.role, siso=self.layout == LAYOUT_SISO)
+
+    # --- wire -------------------------------------------------------------------------
+    def _publish_meas(self, sample: bool, k: int) -> int:
+        measured = self.plant.measurement()
+        values = (*self.plant.controller_inputs(measured), *measured)
+        return self.outbox.measurement(k, self.plant.time, values, sample)
+
+    def _event(self, code: int, value: float = 0.0) -> None:
+        """Publish an event and note it in the recording (the viewer's events view)."""
+        now = self.outbox.event(self.plant.time, code, value)
+        self._note(f"{EVENT_NAMES[code]}" + (f" ({value:g})" if value else ""), now)
 
     def _note(self, text: str, now_ns: int) -> None:
-        wall_s = (now_ns - self.started_ns) / 1e9 if self.started_ns else 0.0
-        self.telemetry.note("events/emulator", self.plant.time, wall_s, text)
+        self.telemetry.note("events/emulator", self.plant.time, self.wall_s(now_ns), text)
 
     # --- run --------------------------------------------------------------------------
-    def run(self) -> int:
-        o = self.o
-        o.out.mkdir(parents=True, exist_ok=True)
-        self.telemetry = Telemetry(o.out / "emulator.rrd", o.run_id, viewer=o.viewer, names={
-            "plant/output": self._output_names(), "plant/m_se": ["m_se", "u applied"],
-            "plant/voltages": ["V7", "V_dc"],
-            "timing/emulator": ["wake jitter", "step compute", "loop latency"]})
-        self.writer = ProgressWriter(self.telemetry, self._write_stats)
-        self.decoder = FrameDecoder(KIND_CTRL)
-        # mlockall first (it takes seconds), SCHED_FIFO and pinning just before the loop:
-        # Zenoh's threads, started in between, keep the normal policy and every CPU
-        o.warnings += realtime_setup(None, None, o.lock_memory)
-        return guarded("emulator", o.session, self._session, self.finish)
-
     def _session(self, session: zenoh.Session) -> None:
-        o = self.o
-        lockstep = self.o.mode == "lockstep"
-        self.meas_pub = realtime_publisher(session, self.keys.meas, lossless=lockstep)
-        self.event_pub = realtime_publisher(session, self.keys.event, lossless=lockstep)
-        others = PeerWatch(session, self.keys.alive("emulator"))
-        if others.present.wait(0.3):
-            raise ValueError(f"another emulator is already running on prefix {o.prefix}")
+        o = self.options
+        lockstep = o.mode == "lockstep"
+        self.outbox.connect(session, self.keys, lossless=lockstep)
+        self._refuse_a_twin(session)
         token = session.liveliness().declare_token(self.keys.alive("emulator"))
-        controls = NewestFrame(session, self.keys.ctrl, self.decoder,
-                               keep_all=o.mode == "lockstep", check=self._check_control)
+        controls = NewestFrame(session, self.keys.ctrl, self.decoder, keep_all=lockstep,
+                               check=self.outbox.check)
         # a new controller process starts its sequence at 0 again
         controller = PeerWatch(session, self.keys.alive("controller"),
                                on_appear=self.decoder.restart)
         print(f"emulator: {o.scenario}, {o.mode}, dt {self.plant.dt * 1e3:g} ms, "
               f"{o.duration:g} s; waiting for the controller on {o.prefix}", flush=True)
-        wait_for(controller.present, o.wait_peer_s, "controller", self.stop)
+        wait_for(controller.present, o.wait_peer, "controller", self.stop)
         self._warm_up()
-        o.warnings += realtime_setup(o.priority, o.cpu, False)
-        for w in o.warnings:
-            print(f"emulator: warning: {w}", flush=True)
-        prepare_loop()
-        self._event(EVENT_START)
-        self.started_ns = time.monotonic_ns()
-        try:
-            if o.mode == "lockstep":
-                self._run_lockstep(controls, controller)
-            else:
-                self._run_realtime(controls, controller)
-        except OutputError:
-            # the controller must see a stop, not a crash to wait out
-            self._publish_stop()
-            raise
-        self._event(EVENT_STOP)
-        self._publish_stop(repeats=STOP_REPEATS - 1)
+        self._go_realtime()
+        self._run(self._run_lockstep if lockstep else self._run_realtime, controls, controller)
         token.undeclare()
         controls.undeclare()
 
-    def _output_names(self) -> list[str]:
-        return ["y", "y_ref"] if self.layout == LAYOUT_SISO else ["P78 (MW)", "UPFC line P (MW)"]
+    def _run(self, loop: Callable[[NewestFrame, PeerWatch], None], controls: NewestFrame,
+             controller: PeerWatch) -> None:
+        """The paced ``loop`` between the start and the stop events."""
+        self._event(EVENT_START)
+        self.started_ns = time.monotonic_ns()
+        try:
+            loop(controls, controller)
+        except OutputError:
+            # the controller must see a stop, not a crash to wait out
+            self.outbox.stops(self.plant.time, STOP_REPEATS)
+            raise
+        self._event(EVENT_STOP)
+        self.outbox.stops(self.plant.time, STOP_REPEATS - 1)
+
+    def _refuse_a_twin(self, session: zenoh.Session) -> None:
+        others = PeerWatch(session, self.keys.alive("emulator"))
+        if others.present.wait(0.3):
+            raise ValueError(f"another emulator is already running on prefix "
+                             f"{self.options.prefix}")
 
     def _warm_up(self) -> None:
         self.plant.step()
         self.plant.controller_inputs()
         self.plant.reset()
+
+    # --- both loops: the control's hold, the plant's step -----------------------------------
+    def _hold(self, k: int, u: float) -> None:
+        """A control applied at step ``k``: through its added delay to the plant."""
+        self.delay.push(k, u)
+        self.controls_applied += 1
+
+    def _apply_due(self, k: int) -> None:
+        if not self.watchdog.tripped and (u := self.delay.due(k)) is not None:
+            self.plant.u = u
+
+    def _step(self, k: int, wall_s: float) -> None:
+        self._record(k, wall_s)
+        self._scenario_events()
+        self.plant.step()
+        self.steps_done += 1
 
     def _record(self, k: int, wall_s: float) -> None:
         row = self.trajectory[k]
@@ -261,7 +327,7 @@ class Emulator:
         row[0] = self.plant.time
         row[1] = self.plant.u
         row[2:] = meas
-        if k % self.o.record_every:
+        if k % self.options.record_every:
             return
         t = self.plant.time
         if self.layout == LAYOUT_SISO:
@@ -274,29 +340,34 @@ class Emulator:
             self.telemetry.add("plant/voltages", t, wall_s, (meas[dyn.A_V7],
                                                              meas[dyn.N_ALG]))
 
+    def _scenario_events(self) -> None:
+        events = getattr(self.plant, "events", ())
+        while (self.events_announced < len(events)
+               and events[self.events_announced].start_s <= self.plant.time + 1e-12):
+            self._event(EVENT_SCENARIO, events[self.events_announced].start_s)
+            self.events_announced += 1
+
+    def _each_second(self, k: int) -> bool:
+        return k % max(1, round(1.0 / self.plant.dt)) == 0  # once per plant second
+
+    # --- lockstep -----------------------------------------------------------------------
     def _run_lockstep(self, controls: NewestFrame, controller: PeerWatch) -> None:
-        events_seen = 0
         for k in range(self.n_steps):
             if self.stop.is_set():
                 break
             if k % self.every == 0:
                 seq = self._publish_meas(True, k)
-                frame = self._answer_of(seq, controls, controller)
-                self.delay.push(k, frame.u)
-                self.controls_applied += 1
-            if (u := self.delay.due(k)) is not None:
-                self.plant.u = u
-            self._record(k, (time.monotonic_ns() - self.started_ns) / 1e9)
-            events_seen = self._scenario_events(events_seen)
-            self.plant.step()
-            self.steps_done += 1
+                self._hold(k, self._answer_of(seq, controls, controller).u)
+            self._apply_due(k)
+            self._step(k, self.wall_s(time.monotonic_ns()))
             if self._each_second(k):
                 self.writer.request()
                 self.writer.write_all()
 
     def _answer_of(self, seq: int, controls: NewestFrame, controller: PeerWatch) -> Frame:
         """Lockstep: block until the control answering ``seq``; the controller vanishing,
-        a stop signal or ``wait_peer_s`` of silence end the wait."""
+        a stop signal or ``wait_peer`` of silence end the wait."""
+        assert controls.queue is not None, "lockstep subscribes with keep_all"
         waited = 0.0
         while True:
             try:
@@ -305,7 +376,7 @@ class Emulator:
                 waited += 0.1
                 if self.stop.is_set():
                     raise KeyboardInterrupt from None
-                if controller.gone.is_set() or waited >= self.o.wait_peer_s:
+                if controller.gone.is_set() or waited >= self.options.wait_peer:
                     raise PeerMissingError(
                         f"no control answering measurement {seq} (lockstep): the controller "
                         f"{'vanished' if controller.gone.is_set() else 'is silent'}") from None
@@ -313,97 +384,107 @@ class Emulator:
             if frame.answers == seq:
                 return frame
 
+    # --- real time: wait -> publish -> answer -> apply -> step -> account ------------------
     def _run_realtime(self, controls: NewestFrame, controller: PeerWatch) -> None:
-        clock = PacingClock(self.plant.dt)
-        clock.start()
-        o = self.o
-        applied_seq = -1
-        last_control_ns = time.monotonic_ns()
-        tripped = False
-        watchdog_ns = o.watchdog_periods * CONTROLLER_TS * 1e9
-        next_stale_check = self.every
-        window_ns = round(self._answer_window() * 1e9)
-        fresh_in_period = False
-        events_seen = 0
-        latency_us = 0.0  # of the control applied last (the telemetry holds it between them)
-        write_slack_ns = round(WRITE_SLACK_S * 1e9)
+        pace = _Pace(PacingClock(self.plant.dt), round(self._answer_window() * 1e9))
+        pace.clock.start()
         for k in range(self.n_steps):
             if self.stop.is_set():
                 break
-            late_ns = clock.wait()
-            now = time.monotonic_ns()
-            self.jitter.add(late_ns / 1e3)
-            sample = k % self.every == 0
-            published = (self._publish_meas(sample, k) if sample or k % o.publish_every == 0
-                         else -1)
-            waited_ns = 0
-            if window_ns and sample:
-                waiting = time.monotonic_ns()
-                controls.wait_until(lambda seq=published: controls.newest is not None
-                                    and controls.newest.answers >= seq,
-                                    # from now when catching up after a stall: a late
-                                    # step still waits for its answer instead of running
-                                    # on the held control
-                                    max(clock.deadline_ns(), now) + window_ns)
-                waited_ns = time.monotonic_ns() - waiting
-            frame = controls.newest
-            applying = time.monotonic_ns()
-            if frame is not None and frame.seq != applied_seq:
-                applied_seq = frame.seq
-                last_control_ns = applying
-                fresh_in_period = True
-                latency_us = (applying - self.published.get(frame.answers, applying)) / 1e3
-                self.latency.add(latency_us)
-                self.control_age.add((applying - frame.send_ns) / 1e3)
-                if tripped:
-                    tripped = False
-                    self._event(EVENT_WATCHDOG_CLEAR)
-                self.delay.push(k, frame.u)
-                self.controls_applied += 1
-            elif applied_seq >= 0 and not tripped and applying - last_control_ns > watchdog_ns:
-                tripped = True
-                self.watchdog_trips += 1
-                self.plant.u = 0.0
-                self.delay.clear()
-                self._event(EVENT_WATCHDOG_TRIP)
-            if not tripped and (u := self.delay.due(k)) is not None:
-                self.plant.u = u
-            if k >= next_stale_check:
-                if controller.appearances != self.controller_appearances:
-                    self.controller_appearances = controller.appearances
-                    if self.controller_appearances > 1:
-                        self._note(f"controller #{self.controller_appearances} joined", applying)
-                self.stale_periods += not fresh_in_period
-                fresh_in_period = False
-                next_stale_check += self.every
-            self._record(k, (now - self.started_ns) / 1e9)
-            events_seen = self._scenario_events(events_seen)
-            self.plant.step()
-            self.steps_done += 1
-            done = time.monotonic_ns()
-            compute_us = (done - now - waited_ns) / 1e3  # the step's own work
-            self.compute.add(compute_us)
-            if k % o.record_every == 0:
-                self.telemetry.add("timing/emulator", self.plant.time,
-                                   (now - self.started_ns) / 1e9,
-                                   (late_ns / 1e3, compute_us, latency_us))
-            next_deadline = clock.deadline_ns(clock.k + 1)
-            overrun = done > next_deadline
-            self.deadline.add(overrun)
-            if overrun:
-                behind = (done - next_deadline) // round(self.plant.dt * 1e9)
-                if behind > o.max_catchup:
-                    clock.reanchor(int(behind))
-                    self.skipped_steps += int(behind)
-                    self.reanchors += 1
-                    self._event(EVENT_OVERRUN_REANCHOR, float(behind))
-            if self._each_second(k):
-                self.writer.request()
-            # the writes go in slices, in the second half of a controller period (clear of
-            # the sample and its answer) and only where the step leaves room for one
-            if (self.writer.pending and k % self.every >= self.every // 2
-                    and clock.deadline_ns(clock.k + 1) - time.monotonic_ns() > write_slack_ns):
-                self.writer.write_one()
+            step = self._wait(pace, k)
+            self._publish(step)
+            self._answer(pace, step, controls)
+            self._apply(pace, step, controls.newest, controller)
+            self._step(k, self.wall_s(step.woke_ns))
+            self._account(pace, step)
+
+    def _wait(self, pace: _Pace, k: int) -> _Step:
+        late_ns = pace.clock.wait()
+        woke_ns = time.monotonic_ns()
+        self.timing["wake_jitter"].add(late_ns / 1e3)
+        return _Step(k, late_ns, woke_ns, sample=k % self.every == 0)
+
+    def _publish(self, step: _Step) -> None:
+        if step.sample or step.k % self.options.publish_every == 0:
+            step.published = self._publish_meas(step.sample, step.k)
+
+    def _answer(self, pace: _Pace, step: _Step, controls: NewestFrame) -> None:
+        """A sample step waits up to the answer window for the control that answers it."""
+        if not (pace.window_ns and step.sample):
+            return
+        waiting = time.monotonic_ns()
+        controls.wait_until(lambda: controls.newest is not None
+                            and controls.newest.answers >= step.published,
+                            # from now when catching up after a stall: a late step still
+                            # waits for its answer instead of running on the held control
+                            max(pace.clock.deadline_ns(), step.woke_ns) + pace.window_ns)
+        step.waited_ns = time.monotonic_ns() - waiting
+
+    def _apply(self, pace: _Pace, step: _Step, frame: Frame | None,
+               controller: PeerWatch) -> None:
+        """The newest control if it is fresh, else the watchdog's verdict; what is due of
+        the delayed controls; at the end of a controller period, its count."""
+        step.applying_ns = time.monotonic_ns()
+        if frame is not None and frame.seq != pace.applied_seq:
+            self._take(pace, step, frame)
+        elif self.watchdog.expired(step.applying_ns):
+            self._trip()
+        self._apply_due(step.k)
+        if self.stale.ended(step.k):
+            self._follow(controller, step.applying_ns)
+
+    def _take(self, pace: _Pace, step: _Step, frame: Frame) -> None:
+        now = step.applying_ns
+        pace.applied_seq = frame.seq
+        self.stale.fresh()
+        pace.latency_us = (now - self.outbox.sent_ns.get(frame.answers, now)) / 1e3
+        self.timing["loop_latency"].add(pace.latency_us)
+        self.timing["control_age"].add((now - frame.send_ns) / 1e3)
+        if self.watchdog.feed(now):
+            self._event(EVENT_WATCHDOG_CLEAR)
+        self._hold(step.k, frame.u)
+
+    def _trip(self) -> None:
+        """No valid control for the watchdog's periods: the add-on input returns to 0 (PI
+        alone) until the next one."""
+        self.plant.u = 0.0
+        self.delay.clear()
+        self._event(EVENT_WATCHDOG_TRIP)
+
+    def _follow(self, controller: PeerWatch, now_ns: int) -> None:
+        """Note a controller process that joined (a replacement: its token is a new one)."""
+        if controller.appearances != self.controller_appearances:
+            self.controller_appearances = controller.appearances
+            if self.controller_appearances > 1:
+                self._note(f"controller #{self.controller_appearances} joined", now_ns)
+
+    def _account(self, pace: _Pace, step: _Step) -> None:
+        """The step's timing, the overrun policy, the once-a-second writes."""
+        done = time.monotonic_ns()
+        compute_us = (done - step.woke_ns - step.waited_ns) / 1e3  # the step's own work
+        self.timing["compute"].add(compute_us)
+        if step.k % self.options.record_every == 0:
+            self.telemetry.add("timing/emulator", self.plant.time, self.wall_s(step.woke_ns),
+                               (step.late_ns / 1e3, compute_us, pace.latency_us))
+        self._overrun(pace.clock, done)
+        self._write_in_slack(pace.clock, step.k)
+
+    def _overrun(self, clock: PacingClock, done_ns: int) -> None:
+        next_deadline = clock.deadline_ns(clock.k + 1)
+        overrun = done_ns > next_deadline
+        self.deadline.add(overrun)
+        if overrun and (skip := self.overruns.skip(done_ns, next_deadline)):
+            clock.reanchor(skip)
+            self._event(EVENT_OVERRUN_REANCHOR, float(skip))
+
+    def _write_in_slack(self, clock: PacingClock, k: int) -> None:
+        """The writes go in slices, in the second half of a controller period (clear of the
+        sample and its answer) and only where the step leaves room for one."""
+        if self._each_second(k):
+            self.writer.request()
+        if (self.writer.pending and k % self.every >= self.every // 2
+                and clock.deadline_ns(clock.k + 1) - time.monotonic_ns() > _WRITE_SLACK_NS):
+            self.writer.write_one()
 
     def _answer_window(self) -> float:
         """How long a sample step may wait for the control that answers its measurement.
@@ -415,57 +496,35 @@ class Emulator:
         but p99 2.0 ms (a late answer was applied a step later after all) and the waits ran
         sample steps past their deadline; not waiting, p50 1.06 ms, p99 1.21 ms, no overrun
         at a sample step."""
-        if self.o.answer_window is not None:
-            return self.o.answer_window
+        if self.options.answer_window is not None:
+            return self.options.answer_window
         return ANSWER_WINDOW_SISO_S if self.every == 1 else 0.0
 
-    def _scenario_events(self, seen: int) -> int:
-        events = getattr(self.plant, "events", ())
-        while seen < len(events) and events[seen].start_s <= self.plant.time + 1e-12:
-            self._event(EVENT_SCENARIO, events[seen].start_s)
-            seen += 1
-        return seen
-
-    def _each_second(self, k: int) -> bool:
-        return k % max(1, round(1.0 / self.plant.dt)) == 0  # once per plant second
-
-    def _write_stats(self) -> None:
-        # counters only: percentiles of the whole run cost milliseconds, fine once at the end
-        write_json(self.o.out / "emulator-stats.json", self.summary(timing=False))
-
+    # --- end --------------------------------------------------------------------------
     def summary(self, timing: bool = True) -> dict:
-        """The stats file's content; ``timing=False`` (the in-run updates) skips percentiles."""
-        o = self.o
+        o = self.options
         return {
             "role": "emulator", "run_id": o.run_id, "scenario": o.scenario, "mode": o.mode,
             "dt_s": self.plant.dt, "steps_planned": self.n_steps, "steps": self.steps_done,
             "plant_time_s": self.plant.time, "controls_applied": self.controls_applied,
-            "measurements_published": self.meas_seq,
+            "measurements_published": self.outbox.meas_seq,
             "deadline": self.deadline.summary(),
-            "overrun_policy": {"max_catchup_steps": o.max_catchup, "reanchors": self.reanchors,
-                               "steps_skipped": self.skipped_steps},
-            "watchdog": {"periods": o.watchdog_periods, "trips": self.watchdog_trips},
-            "control_delay": {"delay_s": o.delay_s, "jitter_s": o.jitter_s},
-            "measurement_delay": {"delay_s": o.meas_delay_s, "jitter_s": o.meas_jitter_s},
+            "overrun_policy": {"max_catchup_steps": self.overruns.max_catchup,
+                               "reanchors": self.overruns.reanchors,
+                               "steps_skipped": self.overruns.skipped},
+            "watchdog": {"periods": self.watchdog.periods, "trips": self.watchdog.trips},
+            "control_delay": {"delay_s": o.delay, "jitter_s": o.delay_jitter},
+            "measurement_delay": {"delay_s": o.meas_delay, "jitter_s": o.meas_delay_jitter},
             "controller_appearances": self.controller_appearances,
-            "timing": {"wake_jitter": self.jitter.summary(), "compute": self.compute.summary(),
-                       "loop_latency": self.latency.summary(),
-                       "control_age": self.control_age.summary()} if timing else {},
-            "frames": {**self.decoder.counters(), "stale": self.stale_periods},
+            "timing": self.timing.summary() if timing else {},
+            "frames": {**self.decoder.counters(), "stale": self.stale.count},
             "stopped_by": self.stop.signal_name or "end",
-            "realtime_warnings": o.warnings,
+            "realtime_warnings": self.warnings,
         }
 
-    def finish(self) -> None:
-        """Stats, trajectory and recording: always, whatever stopped the run."""
-        o = self.o
-        summary = self.summary()
+    def _write_results(self) -> None:
         try:
-            write_json(o.out / "emulator-stats.json", summary)
-            try:
-                np.save(o.out / "emulator-trajectory.npy", self.trajectory[: self.steps_done])
-            except OSError as exc:
-                raise OutputError(f"cannot write the trajectory: {exc.strerror}") from exc
-        finally:
-            self.telemetry.close()
-        print(format_table({"emulator": summary}), flush=True)
+            np.save(self.options.out / "emulator-trajectory.npy",
+                    self.trajectory[: self.steps_done])
+        except OSError as exc:
+            raise OutputError(f"cannot write the trajectory: {exc.strerror}") from exc

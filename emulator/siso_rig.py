@@ -7,6 +7,7 @@ process build it the same way, so their runs are the same run.
 
 import numpy as np
 
+from bridge.wire import SAMPLE_TIME_S
 from emulator.arma_plant import ArmaPlant
 
 
@@ -21,8 +22,8 @@ class SisoRig:
 
     measurement_names = ("y", "y_ref")
 
-    def __init__(self, n_samples: int, seed: int = 1, ts: float = 0.02, switch_every: int = 50,
-                 ref_amp: float = 0.1, noise_std: float = 0.001) -> None:
+    def __init__(self, n_samples: int, seed: int = 1, ts: float = SAMPLE_TIME_S,
+                 switch_every: int = 50, ref_amp: float = 0.1, noise_std: float = 0.001) -> None:
         if n_samples < 1:
             raise ValueError(f"a SISO run needs at least one sample, got {n_samples}")
         self.noise = np.random.default_rng(seed).normal(0.0, noise_std, n_samples)

@@ -1,16 +1,18 @@
 """Kundur's two-area system with the UPFC as a plant: operating point, parameters, topologies.
 
 The Python object finds the operating point (power flow with the UPFC's injections and the
-dispatch that gives the condition's inter-area transfer), fills the parameter tables and the
-initial state, and factorises the network matrix of every topology the scenario can reach;
-``step`` is one call of the RK4 kernel over preallocated arrays.
+dispatch that gives the condition's inter-area transfer), fills the kernel's parameter records
+(``emulator.dynamics``) and the initial state, and factorises the network matrix of every
+topology the scenario can reach; ``step`` is one call of the RK4 kernel over preallocated
+arrays.
 """
 
 import copy
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from bridge.records import make_record, make_records
 from bridge.wire import ADDON_VARIANTS
 from emulator import dynamics as dyn
 from emulator.ambient import Ambient, AmbientSource, perturbed_network
@@ -251,30 +253,37 @@ class TwoAreaPlant:
         self.upfc = UpfcModel() if upfc is None else upfc
         self.inertia_s = PAPER_INERTIA_S if inertia_s is None else inertia_s
         self.has_upfc = condition is not None
-        if self.has_upfc:
+        if condition is not None:
             self.power_flow, p_se = operating_point(condition, self.upfc)
         else:
             self.power_flow, p_se = solve_power_flow(kundur_network()), 0.0
         self.network = self.power_flow.network
         net = self.network
         self.gen_rows = np.array([net.index(g.bus) for g in net.generators])
-        out_node = SERIES_NODE if self.has_upfc else 7
-        self.rows = np.array([net.index(7), net.index(out_node), net.index(8),
-                              net.index(MIDPOINT_BUS), *self.gen_rows])
         line_a = net.branch("L13_8a" if self.has_upfc else "L7_8a")
         half_b = net.branch("L7_12b")
-        self.bpar = np.array([line_a.series_admittance, line_a.b, half_b.series_admittance,
-                              half_b.b], dtype=complex)
+        self.tie_params = make_record(dyn.TIE_PARAMS, asdict(dyn.TieParams(
+            bus7=net.index(7), series_out=net.index(SERIES_NODE if self.has_upfc else 7),
+            bus8=net.index(8), mid=net.index(MIDPOINT_BUS), y_a=line_a.series_admittance,
+            b_a=line_a.b, y_b=half_b.series_admittance, b_b=half_b.b)))
+        """The intact network's; each topology has its own (``_topology``)."""
         currents = load_currents(self.power_flow, load_model)
         n_fixed = len(self.gen_rows) + 2
-        self.lpar = np.array([[net.index(bus), n_fixed + k, i0]
-                              for k, (bus, i0) in enumerate(currents.items())]).reshape(-1, 3)
+        loads = make_records(dyn.LOAD_PARAMS, (
+            asdict(dyn.LoadParams(row=net.index(bus), column=n_fixed + k, i0=i0))
+            for k, (bus, i0) in enumerate(currents.items())))
         self._ambient_setup(ambient, n_fixed + len(currents))
-        self.gpar, x_machines = self._machines()
-        self.upar, x_upfc = self._upfc(p_se)
+        machines, x_machines = self._machines()
+        upfc_record, x_upfc = self._upfc(p_se)
+        self.params = dyn.plant_params(machines, upfc_record, loads)
+        """The kernel's parameters that no topology changes (``dynamics.plant_params``); the
+        three below are views of its fields, so what is set there reaches the kernel."""
+        self.machine_params = self.params["machines"][0]
+        self.upfc_params = self.params["upfc"]
+        self.load_params = self.params["loads"][0]
         self.x0 = np.concatenate([x_machines, x_upfc])
         self.Zc = self.network_matrix(net)
-        self._base_topology = (self.Zc, self.bpar)
+        self._base_topology = (self.Zc, self.tie_params)
         self._topologies: dict[tuple, tuple[np.ndarray, np.ndarray]] = {(): self._base_topology}
         self.events = tuple(sorted(events, key=lambda e: e.start_s))
         self._segments = self._topology_segments()
@@ -284,7 +293,7 @@ class TwoAreaPlant:
         self.u = 0.0
         self._work = np.zeros((5, n))
         self.v_bus = np.zeros(len(net.buses), dtype=complex)
-        self._cwork = np.zeros(len(self.gen_rows) + len(net.buses) + len(self.lpar),
+        self._cwork = np.zeros(len(self.gen_rows) + len(net.buses) + len(self.load_params),
                                dtype=complex)
         self._setting = np.zeros(5)
         self._alg = np.zeros(dyn.N_ALG)
@@ -321,30 +330,27 @@ class TwoAreaPlant:
     def _p78_at_rest(self) -> float:
         """P78 at the initial state on the intact network without ambient deviations."""
         alg = np.zeros(dyn.N_ALG)
-        dyn.evaluate(self.x0.copy(), self.gpar, self.upar, self.Zc, self.rows, self.bpar,
-                     self.lpar, 0.0, np.zeros_like(self.x0), self._cwork, self.v_bus.copy(),
-                     self._setting, alg)
+        dyn.evaluate(self.x0.copy(), self.params, self.Zc, self.tie_params, 0.0,
+                     np.zeros_like(self.x0), self._cwork, self.v_bus.copy(), self._setting, alg)
         return float(alg[dyn.A_P78])
 
     def _machines(self) -> tuple[np.ndarray, np.ndarray]:
+        """The machines' parameter records and initial states. Their set points vref and
+        pref are what holds the operating point, so they are filled in after it."""
         m = self.machine
         gens = self.network.generators
-        gpar = np.zeros((len(gens), dyn.N_GPAR))
-        x0 = np.zeros(len(gens) * dyn.N_STATES)
         base = m.s_mva / S_BASE_MVA
+        machines = make_records(dyn.MACHINE_PARAMS, (asdict(dyn.MachineParams(
+            row=row, base=base, ra=m.ra, xd=m.xd, xq=m.xq, xd1=m.xd1, xq1=m.xq1, x2=m.x2,
+            td01=m.td01, tq01=m.tq01, td02=m.td02, tq02=m.tq02, h=self.inertia_s[g.name],
+            d=m.damping, tr=m.tr, tc=m.tc, tb=m.tb, ka=m.ka, efd_max=m.efd_max,
+            efd_min=m.efd_min, vref=0.0, droop=m.droop, t1=m.t1, t3=m.t3, k2=m.k2, k3=m.k3,
+            k4=m.k4, t4=m.t4, t5=m.t5, t6=m.t6, pref=0.0,
+            a_sat=m.a_sat if m.saturation else 0.0, b_sat=m.b_sat, psi_t1=m.psi_t1, xl=m.xl))
+            for g, row in zip(gens, self.gen_rows, strict=True)))
+        x0 = np.zeros(len(gens) * dyn.N_STATES)
         for k, g in enumerate(gens):
-            p = gpar[k]
-            p[[dyn.G_RA, dyn.G_XD, dyn.G_XQ, dyn.G_XD1, dyn.G_XQ1, dyn.G_X2]] = [
-                m.ra, m.xd, m.xq, m.xd1, m.xq1, m.x2]
-            p[[dyn.G_TD01, dyn.G_TQ01, dyn.G_TD02, dyn.G_TQ02]] = [m.td01, m.tq01, m.td02,
-                                                                  m.tq02]
-            p[[dyn.G_H, dyn.G_D, dyn.G_BASE]] = [self.inertia_s[g.name], m.damping, base]
-            p[[dyn.G_TR, dyn.G_TC, dyn.G_TB, dyn.G_KA, dyn.G_EMAX, dyn.G_EMIN]] = [
-                m.tr, m.tc, m.tb, m.ka, m.efd_max, m.efd_min]
-            p[[dyn.G_R, dyn.G_T1, dyn.G_T3, dyn.G_K2, dyn.G_K3, dyn.G_K4, dyn.G_T4, dyn.G_T5,
-               dyn.G_T6]] = [m.droop, m.t1, m.t3, m.k2, m.k3, m.k4, m.t4, m.t5, m.t6]
-            p[[dyn.G_ASAT, dyn.G_BSAT, dyn.G_PSIT1, dyn.G_XL]] = [
-                m.a_sat if m.saturation else 0.0, m.b_sat, m.psi_t1, m.xl]
+            p = machines[k]
             v = self.power_flow.bus_voltage(g.bus)
             i_mach = np.conj(self.power_flow.s_gen[g.name] / v) / base
             delta = float(np.angle(v + complex(m.ra, m.xq) * i_mach))
@@ -361,39 +367,36 @@ class TwoAreaPlant:
             x0[[o + dyn.EQ1, o + dyn.ED1, o + dyn.EQ2, o + dyn.ED2]] = [eq1, ed1, eq2, ed2]
             x0[[o + dyn.VM, o + dyn.XLL]] = [abs(v), efd / m.ka]
             x0[[o + dyn.XG1, o + dyn.XG2, o + dyn.Z1, o + dyn.Z2, o + dyn.Z3]] = te
-            p[dyn.G_VREF] = abs(v) + efd / m.ka
-            p[dyn.G_PREF] = te
-        return gpar, x0
+            p["vref"] = abs(v) + efd / m.ka
+            p["pref"] = te
+        return machines, x0
 
     def _upfc(self, p_se: float) -> tuple[np.ndarray, np.ndarray]:
+        """The UPFC's parameter record and initial state; without a UPFC, only its hardware
+        constants (``dynamics.UpfcParams``)."""
         u = self.upfc
-        upar = np.zeros(dyn.N_UPAR)
+        hardware: dict[str, float] = {"x_se": u.x_se, "x_sh": u.x_sh, "k_se": u.k_se,
+                                      "k_sh": u.k_sh, "h_dc": u.h_dc, "t_meas": u.t_meas}
         x0 = np.zeros(dyn.N_UPFC)
-        upar[dyn.P_TM] = u.t_meas
-        upar[[dyn.P_HDC, dyn.P_KSE, dyn.P_KSH, dyn.P_XSE, dyn.P_XSH]] = [
-            u.h_dc, u.k_se, u.k_sh, u.x_se, u.x_sh]
         x0[dyn.U_VDC] = 1.0
         if not self.has_upfc:
-            return upar, x0
+            return make_record(dyn.UPFC_PARAMS,
+                               dict.fromkeys(dyn.UPFC_PARAMS.names or (), 0.0) | hardware), x0
         pf = self.power_flow
         v7 = pf.bus_voltage(7)
         _, s_line, _ = _upfc_powers(pf, u)
         p_shunt = p_se + u.g_loss
         i_shunt = np.conj(p_shunt / v7)  # from bus 7 into the shunt converter
         rho_sh = (v7 - 1j * u.x_sh * i_shunt) / (v7 / abs(v7))
-        series_on = 0.0 if self.setting == "none" else 1.0
-        upar[[dyn.P_PRESENT, dyn.P_SERIES_ON, dyn.P_SHUNT_ON, dyn.P_GLOSS]] = [
-            1.0, series_on, 1.0, u.g_loss]
-        upar[[dyn.P_PREF, dyn.P_QREF, dyn.P_VREF, dyn.P_VDCREF]] = [
-            s_line.real, s_line.imag, abs(v7), 1.0]
-        upar[[dyn.P_KPP, dyn.P_KIP, dyn.P_KPQ, dyn.P_KIQ, dyn.P_KPV, dyn.P_KIV, dyn.P_KPDC,
-              dyn.P_KIDC]] = [u.kp_p, u.ki_p, u.kp_q, u.ki_q, u.kp_v, u.ki_v, u.kp_dc, u.ki_dc]
-        upar[[dyn.P_VD0, dyn.P_VQ0, dyn.P_MSH0, dyn.P_DSH0]] = [
-            0.0, u.v_q0, abs(rho_sh) / u.k_sh, np.angle(rho_sh)]
-        upar[[dyn.P_MSE_MAX, dyn.P_MSH_MAX, dyn.P_MSE_MIN, dyn.P_U_LIMIT]] = [
-            u.m_se_max, u.m_sh_max, 0.0, u.u_limit]
+        params = dyn.UpfcParams(
+            **hardware, present=True, series_on=self.setting != "none", shunt_on=True,
+            g_loss=u.g_loss, p_ref=s_line.real, q_ref=s_line.imag, v_ref=abs(v7), v_dc_ref=1.0,
+            kp_p=u.kp_p, ki_p=u.ki_p, kp_q=u.kp_q, ki_q=u.ki_q, kp_v=u.kp_v, ki_v=u.ki_v,
+            kp_dc=u.kp_dc, ki_dc=u.ki_dc, v_d0=0.0, v_q0=u.v_q0, m_sh0=abs(rho_sh) / u.k_sh,
+            delta_sh0=np.angle(rho_sh), m_se_min=0.0, m_se_max=u.m_se_max,
+            m_sh_max=u.m_sh_max, u_limit=u.u_limit)
         x0[[dyn.U_PM, dyn.U_QM, dyn.U_VM]] = [s_line.real, s_line.imag, abs(v7)]
-        return upar, x0
+        return make_record(dyn.UPFC_PARAMS, asdict(params)), x0
 
     def network_matrix(self, network: Network, shunts: dict[int, complex] | None = None,
                        isolated: list[int] | None = None) -> np.ndarray:
@@ -408,7 +411,7 @@ class TwoAreaPlant:
             Y[network.index(bus), network.index(bus)] += y
         out = SERIES_NODE if self.has_upfc else 7
         columns = [*self.gen_rows, network.index(7), network.index(out),
-                   *(int(row) for row in self.lpar[:, 0]),
+                   *(int(row) for row in self.load_params["row"]),
                    *(int(row) for row in self._ambient_rows)]
         return np.ascontiguousarray(np.linalg.inv(Y)[:, columns])
 
@@ -453,8 +456,8 @@ class TwoAreaPlant:
         self._set_topology(self.time)
 
     def _topology(self, active: list) -> tuple[np.ndarray, np.ndarray]:
-        """(Zc, bpar) with every event in ``active`` on: branches out of service, and fault
-        shunts, each from the sequence impedances of the network then in service."""
+        """(Zc, tie record) with every event in ``active`` on: branches out of service, and
+        fault shunts, each from the sequence impedances of the network then in service."""
         if not active:
             return self._base_topology
         opened_names = sorted({b for e in active if e.kind == "open" for b in e.branches})
@@ -472,14 +475,12 @@ class TwoAreaPlant:
             zf = event.impedance if event.impedance != 0 else 1e-5
             shunts[event.bus] = shunts.get(event.bus, 0.0) + fault_admittance(
                 event.fault_type, z2, z0, zf)
-        bpar = self.bpar.copy()
+        tie = self.tie_params.copy()
         if "L7_12b" in opened_names:
-            bpar[dyn.B_YB] = 0.0
-            bpar[dyn.B_BB] = 0.0
+            tie[["y_b", "b_b"]] = 0.0
         if {"L13_8a", "L7_8a"} & set(opened_names):
-            bpar[dyn.B_YA] = 0.0
-            bpar[dyn.B_BA] = 0.0
-        return self.network_matrix(net, shunts, isolated), bpar
+            tie[["y_a", "b_a"]] = 0.0
+        return self.network_matrix(net, shunts, isolated), tie
 
     def full_impedance(self, network: Network, isolated: list[int] | None = None
                        ) -> np.ndarray:
@@ -490,9 +491,8 @@ class TwoAreaPlant:
         Y = admittance_matrix(network)
         for bus, y in load_admittances(self.power_flow, self.load_model).items():
             Y[network.index(bus), network.index(bus)] += y
-        for k, row in enumerate(self.gen_rows):
-            Y[row, row] += self.gpar[k, dyn.G_BASE] / complex(self.gpar[k, dyn.G_RA],
-                                                               self.gpar[k, dyn.G_X2])
+        for m in self.machine_params:
+            Y[m["row"], m["row"]] += m["base"] / complex(m["ra"], m["x2"])
         if self.has_upfc:
             Y[network.index(7), network.index(7)] += 1.0 / (1j * self.upfc.x_sh)
         for bus in isolated or ():
@@ -526,9 +526,8 @@ class TwoAreaPlant:
                           self._ambient_b, self._deviation, self._ambient_work, self._zc_now)
 
     def _advance(self, h: float) -> None:
-        dyn.rk4_step(self.x, h, self.gpar, self.upar, self._zc_now, self.rows,
-                     self._topology_now[1], self.lpar, self.u, self._work, self._cwork,
-                     self.v_bus, self._setting, self._alg, self.alg)
+        dyn.rk4_step(self.x, h, self.params, self._zc_now, self._topology_now[1], self.u,
+                     self._work, self._cwork, self.v_bus, self._setting, self._alg, self.alg)
 
     def step(self) -> None:
         """Advance one dt under the held input u; ``alg`` then holds the start-of-step outputs.
@@ -586,10 +585,9 @@ class TwoAreaPlant:
                 out[at + done, 2] = self.x[angle_rows[0]] - self.x[angle_rows[1]]
                 done += 1
                 continue
-            dyn.rk4_run(chunk, self.x, self.dt, self.gpar, self.upar, self._zc_now, self.rows,
-                        self._topology_now[1], self.lpar, self.u, self._work, self._cwork,
-                        self.v_bus, self._setting, self._alg, self.alg, out, at + done,
-                        angle_rows)
+            dyn.rk4_run(chunk, self.x, self.dt, self.params, self._zc_now,
+                        self._topology_now[1], self.u, self._work, self._cwork, self.v_bus,
+                        self._setting, self._alg, self.alg, out, at + done, angle_rows)
             for _ in range(chunk):
                 self.time += self.dt
             if self._source is not None:
@@ -603,8 +601,7 @@ class TwoAreaPlant:
     def measurement(self) -> np.ndarray:
         """The outputs at the present state and input (dynamics.ALG_NAMES, v_dc, speeds)."""
         alg = np.zeros(dyn.N_ALG)
-        dyn.evaluate(self.x, self.gpar, self.upar, self._zc_now, self.rows,
-                     self._topology_now[1], self.lpar, self.u,
+        dyn.evaluate(self.x, self.params, self._zc_now, self._topology_now[1], self.u,
                      self._work[4], self._cwork, self.v_bus, self._setting, alg)
         base = self.x.size - dyn.N_UPFC
         speeds = self.x[[k * dyn.N_STATES + dyn.OMEGA for k in range(len(self.gen_rows))]]
@@ -623,6 +620,6 @@ class TwoAreaPlant:
     def f(self, x: np.ndarray, u: float = 0.0) -> np.ndarray:
         """The state derivative at (x, u), for linearisation and checks."""
         dx = np.zeros_like(x)
-        dyn.evaluate(x, self.gpar, self.upar, self.Zc, self.rows, self.bpar, self.lpar, u, dx,
-                     self._cwork.copy(), self.v_bus.copy(), np.zeros(5), np.zeros(dyn.N_ALG))
+        dyn.evaluate(x, self.params, self.Zc, self.tie_params, u, dx, self._cwork.copy(),
+                     self.v_bus.copy(), np.zeros(5), np.zeros(dyn.N_ALG))
         return dx

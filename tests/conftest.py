@@ -1,4 +1,5 @@
-"""Shared fixtures: the design test vectors shipped with the tests (from shared/data)."""
+"""Shared fixtures: the design test vectors shipped with the tests (tests/data: the pole-shift
+vectors of docs/CONTROLLER-SPEC.md section 11)."""
 
 import json
 import os
@@ -41,7 +42,8 @@ def closed_loop_polynomial(a, b, f, g) -> np.ndarray:
 
 
 def poly_roots_with_exact_zeros(T: np.ndarray) -> np.ndarray:
-    """Roots of z^deg T(z^-1), trailing |T_k| <= 1e-12 max|T| taken as exact zeros (SPEC-ST 8)."""
+    """Roots of z^deg T(z^-1), trailing |T_k| <= 1e-12 max|T| taken as exact zeros
+    (docs/CONTROLLER-SPEC.md 8)."""
     T = np.asarray(T, dtype=float)
     k = T.size
     while k > 1 and abs(T[k - 1]) <= 1e-12 * np.max(np.abs(T)):

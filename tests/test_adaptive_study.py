@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tools.adaptive_study import (
+from tools.studies.adaptive import (
     AdaptiveStudy,
     _window_rms,
     assess,

@@ -14,15 +14,8 @@ from numba.core.runtime import _nrt_python, rtsys
 from scipy.linalg import expm
 
 from bridge.wire import CONTROL_STATUS
-from controller.addon import (
-    AddonConfig,
-    ModelError,
-    SelfTuningAddon,
-    _alpha_within_limit,
-    addon_step,
-    load_model,
-    save_model,
-)
+from controller.addon import AddonConfig, ModelError, SelfTuningAddon, load_model, save_model
+from controller.addon_kernel import _alpha_within_limit, addon_step
 from controller.mode_model import (
     design_mode_law,
     dominant_mode,

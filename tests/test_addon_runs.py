@@ -15,9 +15,9 @@ from controller.profiles import warm_model
 from emulator import dynamics as dyn
 from emulator.scenarios import load_scenario
 from tools.cli import main
-from tools.commission import commission_addon
-from tools.run import run_pair
-from tools.simulate import simulate
+from tools.drivers.batch import simulate
+from tools.drivers.pair import run_pair
+from tools.studies.commission import commission_addon
 
 RERUN = Path(sys.executable).with_name("rerun")
 

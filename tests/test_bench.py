@@ -1,6 +1,6 @@
 """The benchmark runs and reports what the issues ask for (no timing assertions here)."""
 
-from tools.bench import run_bench
+from tools.bench.suite import run_bench
 
 
 def test_bench_reports_percentiles_and_speedup():
@@ -18,7 +18,7 @@ def test_bench_reports_percentiles_and_speedup():
 
 
 def test_platform_floor_counts_every_wakeup_of_the_bare_loop():
-    from tools.bench import FLOOR_LATE_US, platform_floor
+    from tools.bench.suite import FLOOR_LATE_US, platform_floor
 
     floor = platform_floor(0.5, cpu=0)
     assert floor["wakeups"] == 500
@@ -31,7 +31,7 @@ def test_platform_floor_counts_every_wakeup_of_the_bare_loop():
 def test_paced_pingpong_sleeps_between_round_trips():
     import time
 
-    from tools.pingpong import zenoh_pingpong
+    from tools.harness.pingpong import zenoh_pingpong
 
     started = time.monotonic()
     paced = zenoh_pingpong(count=20, interval_s=0.02)

@@ -7,8 +7,8 @@ import pytest
 from bridge.delay import DelayLine
 from emulator import dynamics as dyn
 from emulator.scenarios import builtin
-from tools.run import run_pair
-from tools.simulate import simulate
+from tools.drivers.batch import simulate
+from tools.drivers.pair import run_pair
 
 
 def test_no_delay_applies_at_once_and_a_delay_waits_whole_steps():

@@ -17,9 +17,9 @@ from bridge.session import SessionOptions, open_session
 from bridge.wire import Keys, encode_ctrl, encode_meas
 from emulator import dynamics as dyn
 from emulator.scenarios import builtin
-from tools.run import child_commands, free_port, run_pair
-from tools.simulate import simulate
-from tools.siso import SisoCase, run_siso
+from tools.drivers.batch import simulate
+from tools.drivers.pair import child_commands, free_port, run_pair
+from tools.studies.siso import SisoCase, run_siso
 
 RERUN = Path(sys.executable).with_name("rerun")
 

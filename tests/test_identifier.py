@@ -114,7 +114,8 @@ def test_beta_limits_exactly_as_specified(seed, scale, mode, beta0):
 
 
 def test_paper_rule_amplifies_small_steps_capped_does_not():
-    """SPEC-ST 5.2: from theta = 0 the literal rule pushes a tiny step to norm beta0."""
+    """docs/CONTROLLER-SPEC.md 5.2: from theta = 0 the literal rule pushes a tiny step to norm
+    beta0."""
     theta = np.zeros(6)
     P = np.eye(6) * 1e6
     phi = np.r_[np.zeros(3), 1e-2, 0.0, 0.0]

@@ -1,7 +1,7 @@
 """The HIL link over a lossy network: emulator and controller in two network namespaces.
 
-Each test builds its own namespace pair (``tools.netns``), starts the emulator in one and the
-controller in the other with ``ip netns exec``, injects loss with a random DROP rule on the
+Each test builds its own namespace pair (``tools.harness.netns``), starts the emulator in one
+and the controller in the other with ``ip netns exec``, injects loss with a random DROP rule on the
 receiving side, and reads both stats files. An event logger beside the emulator (on the
 emulator namespace's loopback, which no rule touches) times the watchdog events.
 """
@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 from bridge.wire import EVENT_WATCHDOG_CLEAR, EVENT_WATCHDOG_TRIP
-from tools import netns
-from tools.run import child_commands, stop_process
+from tools.drivers.pair import child_commands, stop_process
+from tools.harness import netns
 
 pytestmark = pytest.mark.slow
 
@@ -43,31 +43,6 @@ LOSSLESS_END_S = 2.0
 """The steady loss ends this long (wall time) before the run does: the stop event and the
 streams' last frames then arrive (a lost stop event leaves the controller waiting 20 s for
 an emulator to come back), and no frame at a stream's end is lost unseen."""
-
-_LOGGER = """
-import json, sys, threading, time
-from bridge.session import SessionOptions, open_session
-from bridge.wire import EVENT_STOP, KIND_EVENT, Keys, parse
-prefix, endpoint, limit = sys.argv[1], sys.argv[2], float(sys.argv[3])
-keys = Keys(prefix)
-events, seen, stop = [], threading.Event(), threading.Event()
-def on_event(sample):
-    frame = parse(sample.payload.to_bytes(), KIND_EVENT)
-    events.append((frame.code, frame.send_ns, time.monotonic_ns(), frame.plant_time, frame.value))
-    if frame.code == EVENT_STOP:
-        stop.set()
-with open_session(SessionOptions(connect=(endpoint,))) as session:
-    sub = session.declare_subscriber(keys.event, on_event)
-    alive = session.liveliness().declare_subscriber(keys.alive("emulator"),
-                                                    lambda _s: seen.set(), history=True)
-    if seen.wait(limit):
-        print("ready", flush=True)
-        stop.wait(limit)
-    sub.undeclare()
-    alive.undeclare()
-print(json.dumps(events), flush=True)
-"""
-
 
 @dataclass
 class NetRun:
@@ -131,8 +106,8 @@ def run_in_namespaces(out: Path, transport: str, duration: float, loss: float = 
             ["--listen", f"tcp/127.0.0.1:{LOGGER_PORT}"], ["--addon", "pi+st-fixed"])
         emulator_cmd[emulator_cmd.index("--listen") + 1] = endpoint
         controller_cmd[controller_cmd.index("--connect") + 1] = endpoint
-        logger_cmd = [sys.executable, "-c", _LOGGER, prefix, f"tcp/127.0.0.1:{LOGGER_PORT}",
-                      str(START_TIMEOUT_S + duration)]
+        logger_cmd = [sys.executable, "-m", "tools.harness.event_logger", prefix,
+                      f"tcp/127.0.0.1:{LOGGER_PORT}", str(START_TIMEOUT_S + duration)]
         logs = {role: (out / f"{role}.log").open("w") for role in ("emulator", "controller")}
         procs: dict[str, subprocess.Popen] = {}
         burst_ns = None

@@ -15,9 +15,9 @@ import pytest
 
 from emulator import dynamics as dyn
 from emulator.scenarios import builtin
-from tools.repair import verifies
-from tools.run import child_commands, free_port
-from tools.simulate import simulate
+from tools.drivers.batch import simulate
+from tools.drivers.pair import child_commands, free_port
+from tools.recordings.repair import verifies
 
 RERUN = Path(sys.executable).with_name("rerun")
 TS = 0.02

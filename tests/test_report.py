@@ -11,14 +11,12 @@ from urllib.parse import unquote
 import pytest
 
 from bridge.session import SessionOptions
-from bridge.telemetry import Telemetry
-from bridge.wire import KIND_CTRL, KIND_MEAS, FrameDecoder
 from controller.process import ControllerOptions, ControllerProcess
 from emulator.process import Emulator, EmulatorOptions
 from emulator.scenarios import load_scenario
-from tools import simulate as batch
-from tools import siso
-from tools.report import ReportError, add_arguments, render_report, run
+from tools.analysis.report import ReportError, add_arguments, render_report, run
+from tools.drivers import batch
+from tools.studies import siso
 
 RUN_ID = "report-test"
 
@@ -43,16 +41,15 @@ def _emulator_run(out: Path, scenario: str, duration: float) -> None:
     emulator = Emulator(EmulatorOptions(scenario=scenario, out=out, prefix="upfc-hil/report",
                                         run_id=RUN_ID, session=SessionOptions(),
                                         duration=duration))
-    emulator.telemetry = Telemetry(out / "emulator.rrd", RUN_ID)
-    emulator.decoder = FrameDecoder(KIND_CTRL)
+    emulator.open_outputs()
     assert emulator.decoder.decode(b"\x00\x01") is None  # a runt frame: rejected, "size"
     for k in range(emulator.n_steps):
         emulator.plant.u = 0.01 * math.sin(0.1 * k)
         emulator._record(k, 1e-3 * k)
         emulator.plant.step()
         emulator.steps_done += 1
-        emulator.jitter.add(5.0 + k % 7)
-        emulator.compute.add(4.0)
+        emulator.timing["wake_jitter"].add(5.0 + k % 7)
+        emulator.timing["compute"].add(4.0)
         emulator.deadline.add(k == 3)
     emulator.finish()
 
@@ -60,12 +57,11 @@ def _emulator_run(out: Path, scenario: str, duration: float) -> None:
 def _controller_run(out: Path, cycles: int) -> None:
     controller = ControllerProcess(ControllerOptions(out=out, prefix="upfc-hil/report",
                                                      run_id=RUN_ID, session=SessionOptions()))
-    controller.telemetry = Telemetry(out / "controller.rrd", RUN_ID)
-    controller.decoder = FrameDecoder(KIND_MEAS)
+    controller.open_outputs()
     for k in range(cycles):
         controller.cycles += 1
-        controller.jitter.add(20.0 + k)
-        controller.compute.add(3.5)
+        controller.timing["wake_jitter"].add(20.0 + k)
+        controller.timing["compute"].add(3.5)
         controller.deadline.add(False)
     controller.stale = 1
     controller.finish()

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from tools.ringdown import (
+from tools.analysis.ringdown import (
     RingdownError,
     RingdownFit,
     RingdownMode,

@@ -34,8 +34,8 @@ from bridge.session import SessionOptions
 from bridge.wire import HEADER, Keys, encode_ctrl, encode_meas
 from emulator import dynamics as dyn
 from emulator.scenarios import builtin
-from tools.run import child_commands, free_port
-from tools.simulate import simulate
+from tools.drivers.batch import simulate
+from tools.drivers.pair import child_commands, free_port
 
 PREFIX = "upfc-hil/secure-test"
 KEYS = Keys(PREFIX)

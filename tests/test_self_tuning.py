@@ -4,13 +4,15 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numba import njit
+from numba.core.runtime import _nrt_python, rtsys
 
 from controller import SelfTuningController
 from controller.identifier import BETA_CAPPED, identify_sequence
-from controller.self_tuning import prefilter_coefficients
+from controller.self_tuning import PARAMS, KernelParams, STConfig, prefilter_coefficients, st_step
 from emulator import ArmaPlant
-from tools.numpy_reference import NumpySelfTuning
-from tools.siso import SisoCase, run_siso
+from tools.harness.numpy_reference import NumpySelfTuning
+from tools.studies.siso import SisoCase, run_siso
 
 
 @pytest.fixture(scope="module")
@@ -175,7 +177,7 @@ def test_regulates_a_lightly_damped_mode(kick_len, params, seed):
 
 @pytest.mark.parametrize("amp", [0.5, 1.0, 5.0])
 def test_crls_limits_the_parameter_jump_of_a_large_transient(amp, siso_seed1):
-    """SPEC-ST 10: a 5-sample pulse on y at t = 1025 of the recorded seed-1 data."""
+    """docs/CONTROLLER-SPEC.md 10: a 5-sample pulse on y at t = 1025 of the recorded seed-1 data."""
     y = siso_seed1.y.copy()
     y[1025:1030] += amp
     jumps = {}
@@ -251,3 +253,44 @@ def test_equal_alpha_bounds_fix_alpha():
     for y in (0.1, -0.05, 0.02, 0.0):
         ctl.step(y)
         assert ctl.alpha == 0.9 and ctl.status == "active"
+
+
+def test_kernel_params_are_the_config_in_kernel_units():
+    cfg = STConfig(trace_max=None, beta_mode="relative", tie_break="prev", washout_s=3.0,
+                   lowpass_hz=1.5, freeze_hold=7)
+    par = KernelParams.of(cfg)
+    assert par.trace_max == np.inf and par.beta_mode == 2 and par.tie_break == 1
+    assert par.freeze_hold == 7 and par.u_max == cfg.u_max and par.constrained is True
+    np.testing.assert_array_equal([par.f_b0, par.f_b1, par.f_b2, par.f_a1, par.f_a2],
+                                  prefilter_coefficients(3.0, 1.5, cfg.ts))
+    assert PARAMS.names == tuple(KernelParams.__dataclass_fields__)
+
+
+@njit
+def _steps(arrays, ys):
+    theta, P, past, state, params, work, mwork, pwork, zwork = arrays
+    u = 0.0
+    for k in range(ys.shape[0]):
+        u = st_step(theta, P, past, state, params, work, mwork, pwork, zwork, ys[k], 0.0, u,
+                    True)
+    return u
+
+
+def test_the_kernel_does_not_allocate(siso_seed1):
+    """The NRT allocation count of 1 sample and of the rest of the run (warm-up, designed
+    steps) inside one compiled loop is the same."""
+    ctl = SelfTuningController(alpha_min=-1.0)
+    _steps(ctl._arrays, siso_seed1.y[:1])
+    ctl.reset()
+    _nrt_python.memsys_enable_stats()
+    try:
+        before = rtsys.get_allocation_stats().alloc
+        _steps(ctl._arrays, siso_seed1.y[:1])
+        one = rtsys.get_allocation_stats().alloc - before
+        before = rtsys.get_allocation_stats().alloc
+        _steps(ctl._arrays, siso_seed1.y[1:])
+        many = rtsys.get_allocation_stats().alloc - before
+    finally:
+        _nrt_python.memsys_disable_stats()
+    assert many == one
+    assert ctl.status == "active" and ctl.counters["samples"] == siso_seed1.y.size

@@ -10,7 +10,7 @@ import pytest
 from conftest import match_roots
 
 from tools.cli import main
-from tools.siso import (
+from tools.studies.siso import (
     SisoCase,
     pole_samples,
     pole_snapshots,
@@ -20,7 +20,7 @@ from tools.siso import (
 )
 
 TRUE_POLES = np.array([0.8213, 0.859328 + 0.734811j, 0.859328 - 0.734811j])
-"""The plant's poles as SPEC-ST quotes them (eq. 21)."""
+"""The plant's poles as docs/CONTROLLER-SPEC.md section 2 quotes them (eq. 21)."""
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +85,8 @@ def test_write_outputs_writes_the_pole_figure_and_json(forty_seconds, tmp_path):
 
 
 def test_divergence_is_detected_and_reported():
-    # sigma = 0.01 with |u| <= 0.55 diverged in 10 of 10 runs of the reference (SPEC-ST 10)
+    # sigma = 0.01 with |u| <= 0.55 diverged in 10 of 10 runs of the reference
+    # (docs/CONTROLLER-SPEC.md 10)
     run = run_siso(SisoCase(seed=1, duration=20.0, noise_std=0.01, u_limit=0.55))
     assert not run.summary["stable"]
     assert run.summary["samples_run"] < run.case.n_samples
@@ -138,3 +139,16 @@ def test_cli_unwritable_output_folder(tmp_path):
     blocker.write_text("")
     with pytest.raises(SystemExit, match="cannot write to output folder"):
         main(["siso", "--duration", "2", "--out", str(blocker / "sub")])
+
+
+def test_both_plants_implement_the_plant_interface():
+    """The drivers step any ``Plant``: the SISO rig and the two-area plant both are one (the
+    protocol checks the attributes and methods by name, controller_inputs included)."""
+    from emulator.plant import Plant
+    from emulator.scenarios import CONDITIONS
+    from emulator.siso_rig import SisoRig
+    from emulator.two_area import TwoAreaPlant
+
+    assert isinstance(SisoRig(10), Plant)
+    assert isinstance(TwoAreaPlant(CONDITIONS["II"], "pi"), Plant)
+    assert not isinstance(object(), Plant)

@@ -16,20 +16,14 @@ from emulator import dynamics as dyn
 from emulator.modes import electromechanical_modes, jacobian
 from emulator.scenarios import CONDITIONS, load_scenario
 from emulator.two_area import TwoAreaPlant
+from tools.analysis.ringdown import analyse, dominant_mode
 from tools.cli import main
-from tools.commission import commission, fit_arx
-from tools.ringdown import analyse, dominant_mode
-from tools.simulate import SimulationResult
-from tools.study import (
-    ORDER_MARGIN,
-    analysis_window,
-    assess,
-    delay_margin,
-    itae,
-    load_tuned_gains,
-    table2,
-    tune_pi,
-)
+from tools.drivers.batch import SimulationResult
+from tools.studies.commission import commission, fit_arx
+from tools.studies.delay import delay_margin
+from tools.studies.runs import ORDER_MARGIN, analysis_window
+from tools.studies.table2 import assess, table2
+from tools.studies.tune_pi import itae, load_tuned_gains, tune_pi
 
 
 @pytest.mark.parametrize("condition", ["I", "III"])

@@ -19,7 +19,7 @@ from emulator.scenarios import (
     parse_scenario,
 )
 from emulator.two_area import Condition, MachineModel, TwoAreaPlant, UpfcModel
-from tools.simulate import simulate
+from tools.drivers.batch import simulate
 
 
 @pytest.mark.parametrize("condition, setting", [
@@ -107,6 +107,34 @@ def test_line_opening_moves_the_flow_to_the_other_circuit():
     assert np.mean(line[during]) > np.mean(line[before]) + 20.0
 
 
+@pytest.mark.parametrize("names, count, meaning", [
+    (dyn.STATE_NAMES, dyn.N_STATES, {
+        "DELTA": "delta", "OMEGA": "omega", "EQ1": "eq1", "ED1": "ed1", "EQ2": "eq2",
+        "ED2": "ed2", "VM": "v_meas", "XLL": "x_leadlag", "XG1": "x_gov", "XG2": "gate",
+        "Z1": "z_chest", "Z2": "z_reheat", "Z3": "z_cross"}),
+    (dyn.UPFC_STATE_NAMES, dyn.N_UPFC, {
+        "U_VDC": "v_dc", "U_PM": "p_meas", "U_QM": "q_meas", "U_VM": "v7_meas", "U_XP": "x_p",
+        "U_XQ": "x_q", "U_XV": "x_v", "U_XDC": "x_dc"}),
+    (dyn.ALG_NAMES, dyn.N_ALG, {
+        "A_P78": "p78", "A_Q78": "q78", "A_PLINE": "p_line", "A_QLINE": "q_line", "A_V7": "v7",
+        "A_MSE": "m_se", "A_DSE": "delta_se", "A_MSH": "m_sh", "A_DSH": "delta_sh",
+        "A_PSE": "p_se", "A_PSH": "p_sh", "A_U": "u"})])
+def test_index_constants_match_their_names(names, count, meaning):
+    """Every index of a state or output vector names the entry its *_NAMES tuple says, and
+    the constants cover the vector once (tools and tests read it both ways)."""
+    assert {c: names[getattr(dyn, c)] for c in meaning} == meaning
+    assert sorted(getattr(dyn, c) for c in meaning) == list(range(count))
+    assert len(names) == count
+
+
+def test_plants_share_their_parameter_dtypes():
+    """Numba types a structured argument by its dtype object: an equal dtype that is another
+    object costs a field-by-field comparison at every call (a plant step several us slower)."""
+    first, second = TwoAreaPlant(CONDITIONS["I"], "pi"), TwoAreaPlant(CONDITIONS["II"], "none")
+    assert first.params.dtype is second.params.dtype
+    assert first.tie_params.dtype is second.tie_params.dtype is dyn.TIE_PARAMS
+
+
 def test_measurement_vector_is_named():
     plant = TwoAreaPlant(CONDITIONS["II"], "pi")
     values = plant.measurement()
@@ -118,18 +146,16 @@ def test_measurement_vector_is_named():
 
 
 @njit
-def _steps(n, x, dt, gpar, upar, Zc, rows, bpar, lpar, work, cwork, v_bus, setting, alg, alg0):
+def _steps(n, x, dt, params, Zc, tie, work, cwork, v_bus, setting, alg, alg0):
     for _ in range(n):
-        dyn.rk4_step(x, dt, gpar, upar, Zc, rows, bpar, lpar, 0.0, work, cwork, v_bus, setting,
-                     alg, alg0)
+        dyn.rk4_step(x, dt, params, Zc, tie, 0.0, work, cwork, v_bus, setting, alg, alg0)
 
 
 def test_step_kernel_does_not_allocate():
     """The NRT allocation count of 1 and of 201 steps inside one compiled loop is the same."""
     plant = TwoAreaPlant(CONDITIONS["I"], "pi")
-    args = (plant.x, plant.dt, plant.gpar, plant.upar, plant.Zc, plant.rows, plant.bpar,
-            plant.lpar, plant._work, plant._cwork, plant.v_bus, plant._setting, plant._alg,
-            plant.alg)
+    args = (plant.x, plant.dt, plant.params, plant.Zc, plant.tie_params, plant._work,
+            plant._cwork, plant.v_bus, plant._setting, plant._alg, plant.alg)
     _steps(1, *args)
     _nrt_python.memsys_enable_stats()
     try:
@@ -226,7 +252,7 @@ def test_saturation_needs_more_field_voltage():
     """At the same operating point a saturated machine needs a larger E_fd (Vref - Vt)."""
     plain = TwoAreaPlant()
     saturated = TwoAreaPlant(machine=MachineModel(saturation=True))
-    assert np.all(saturated.gpar[:, dyn.G_VREF] > plain.gpar[:, dyn.G_VREF])
+    assert np.all(saturated.machine_params["vref"] > plain.machine_params["vref"])
 
 
 def test_plant_limits_the_add_on_input():
@@ -236,7 +262,7 @@ def test_plant_limits_the_add_on_input():
     assert measured["u"] == pytest.approx(0.2)
     assert measured["m_se"] == pytest.approx(0.675)
     plant.u = 0.8  # within the add-on limit of the default model, but m_se <= 1
-    plant.upar[dyn.P_U_LIMIT] = 0.55
+    plant.upfc_params["u_limit"] = 0.55
     measured = dict(zip(plant.measurement_names, plant.measurement(), strict=True))
     assert measured["m_se"] == 1.0 and measured["u"] == pytest.approx(0.525)
 

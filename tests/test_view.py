@@ -11,9 +11,10 @@ import rerun.blueprint as rrb
 from PIL import Image
 
 from bridge.telemetry import Telemetry, default_blueprint
+from bridge.wire import SAMPLE_TIME_S
 from emulator.scenarios import load_scenario
-from tools.simulate import ST_SAMPLE_S, simulate
-from tools.view import (
+from tools.drivers.batch import simulate
+from tools.recordings.view import (
     ViewError,
     add_arguments,
     find_recordings,
@@ -51,7 +52,7 @@ def run_dir(tmp_path_factory) -> Path:
               "plant/voltages": np.column_stack([col("v7_pu"), col("v_dc_pu")]),
               "controller/alpha": col("alpha")}
     for role, names in ENTITIES.items():
-        step = round(ST_SAMPLE_S / result.dt) if role == "controller" else 1
+        step = round(SAMPLE_TIME_S / result.dt) if role == "controller" else 1
         t = col("t")[::step]
         telemetry = Telemetry(out / f"{role}.rrd", "view-test", names)
         for entity in names:
@@ -94,15 +95,19 @@ def lined_panels(png: bytes | Path) -> np.ndarray:
 
 
 def looks_like_blueprint(png: bytes | Path, entities: set[str]) -> bool:
-    """Lines in exactly the panels of the blueprint's views whose origin holds data, in at
-    least three hues: not a blank picture, not the welcome screen (one blue button), not a
-    recording still loading (legends without lines), not another layout."""
+    """Lines in exactly the time-series panels of the blueprint whose origin holds data, in
+    at least three hues: not a blank picture, not the welcome screen (one blue button), not a
+    recording still loading (legends without lines), not another layout. Text-log panels are
+    left out: their highlighted column headers are coloured like lines."""
     hsv = _plot_area(png)
     hues = np.bincount(hsv[..., 0][_lines(hsv)] * 12 // 256, minlength=12)
-    origins = [[str(view.origin).strip("/") for view in row] for row in _layout()]
+    layout = _layout()
+    series = np.array([[isinstance(view, rrb.TimeSeriesView) for view in row] for row in layout])
+    origins = [[str(view.origin).strip("/") for view in row] for row in layout]
     expected = np.array([[any(e == o or e.startswith(f"{o}/") for e in entities) for o in row]
                          for row in origins])
-    return bool(np.array_equal(lined_panels(png), expected) and (hues > 200).sum() >= 3)
+    return bool(np.array_equal(lined_panels(png)[series], expected[series])
+                and (hues > 200).sum() >= 3)
 
 
 def _entities() -> set[str]:
@@ -186,7 +191,7 @@ def test_a_run_streams_live_to_a_viewer_and_still_writes_its_files(tmp_path):
     import sys
     import time
 
-    from tools.run import free_port
+    from tools.drivers.pair import free_port
 
     available, reason = screenshot_available()
     if not available:

@@ -20,17 +20,18 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from bridge.wire import SAMPLE_TIME_S
 from controller import SelfTuningController
 from controller.identifier import BETA_MODES, crls_update, fill_regressor
 from controller.pole_shift import TIE_BREAKS, pole_shift_control
-from controller.profiles import ADDON_TS
 from emulator.scenarios import builtin
-from tools.numpy_reference import NumpySelfTuning
-from tools.simulate import make_plant, simulate
-from tools.siso import SisoCase, run_siso
+from tools.drivers.batch import make_plant, simulate
+from tools.harness.numpy_reference import NumpySelfTuning
+from tools.studies.siso import SisoCase, run_siso
 
 TARGET_P99_US = 20.0
 """Issue 2's target for one controller step on this 2-core machine."""
@@ -40,13 +41,6 @@ BATCH_TARGET_S = 0.5
 """Issue 3's target for 20 s of I-A with pi+st in batch, after JIT warm-up."""
 JIT_TARGET_COLD_S = 60.0
 JIT_TARGET_WARM_S = 3.0
-_JIT_PROBE = (
-    "import time; t = time.perf_counter()\n"
-    "from emulator.scenarios import builtin\n"
-    "from tools.simulate import simulate\n"
-    "simulate(builtin('I-A'), 'pi+st', duration=1.5)\n"
-    "print(time.perf_counter() - t)\n"
-)
 
 
 def _percentiles(ns: np.ndarray) -> dict:
@@ -110,7 +104,7 @@ def _pole_shift(trace, params: dict, repeats: int) -> np.ndarray:
     m = na + nb - 1
     error = trace.y - trace.y_ref
     rows = []
-    for k in np.flatnonzero(trace.active):
+    for k in np.flatnonzero(trace.active).tolist():
         a, b = trace.theta[k, :na], trace.theta[k, na:]
         X = np.r_[-_past(trace.u, k, nb - 1), -error[k], -_past(error, k, na - 1)]
         c = -a[0] * trace.y[k] - a[1:] @ _past(trace.y, k, na - 1) \
@@ -155,10 +149,11 @@ def plant_bench(repeats: int = 5) -> dict:
     finally:
         gc.enable()
         gc.unfreeze()
-    result = {"scenario": "I-A", "dt_s": plant.dt, "step": _percentiles(np.concatenate(steps)),
-              "batch_20s_pi_st_wall_s": {"min": min(batch), "median": float(np.median(batch)),
-                                         "max": max(batch)},
-              "target_step_median_us": PLANT_TARGET_MEDIAN_US, "target_batch_s": BATCH_TARGET_S}
+    result: dict[str, Any] = {
+        "scenario": "I-A", "dt_s": plant.dt, "step": _percentiles(np.concatenate(steps)),
+        "batch_20s_pi_st_wall_s": {"min": min(batch), "median": float(np.median(batch)),
+                                   "max": max(batch)},
+        "target_step_median_us": PLANT_TARGET_MEDIAN_US, "target_batch_s": BATCH_TARGET_S}
     result["step_median_within_target"] = result["step"]["p50_us"] <= PLANT_TARGET_MEDIAN_US
     result["batch_within_target"] = float(np.median(batch)) <= BATCH_TARGET_S
     return result
@@ -170,8 +165,8 @@ def jit_bench() -> dict:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
         times = []
         for _ in range(2):
-            done = subprocess.run([sys.executable, "-c", _JIT_PROBE], env=env, check=True,
-                                  capture_output=True, text=True, timeout=600)
+            done = subprocess.run([sys.executable, "-m", "tools.bench.jit_probe"], env=env,
+                                  check=True, capture_output=True, text=True, timeout=600)
             times.append(float(done.stdout.strip().splitlines()[-1]))
     return {"cold_s": times[0], "warm_s": times[1], "target_cold_s": JIT_TARGET_COLD_S,
             "target_warm_s": JIT_TARGET_WARM_S,
@@ -182,22 +177,8 @@ RT_PRIORITY = 80
 HIL_DEADLINE_S = 0.002
 HIL_PINGPONG_S = 10.0
 """How long the ping-pong paced at the controller's period runs (one round trip per Ts)."""
-_BUSY = ("import os, sys, time\n"
-         "os.sched_setaffinity(0, {int(sys.argv[1])})\n"
-         "end = time.monotonic() + float(sys.argv[2])\n"
-         "while time.monotonic() < end:\n"
-         "    pass\n")
 
 
-_FLOOR = ("import json, sys\n"
-          "import numpy as np\n"
-          "from bridge.clock import PacingClock, prepare_loop, realtime_setup\n"
-          "warnings = realtime_setup(int(sys.argv[1]), int(sys.argv[2]), False)\n"
-          "prepare_loop()\n"
-          "clock = PacingClock(float(sys.argv[3]))\n"
-          "clock.start()\n"
-          "late = np.array([clock.wait() for _ in range(int(sys.argv[4]))]) / 1e3\n"
-          "print(json.dumps({'warnings': warnings, 'late_us': late.tolist()}))\n")
 FLOOR_LATE_US = 500.0
 """A bare loop's wake-up this late would have cost a 1 ms plant step its deadline."""
 
@@ -224,7 +205,7 @@ def platform_floor(seconds: float, cpu: int = 0, period_s: float = 1e-3) -> dict
     steal time meanwhile. The HIL targets cannot be better than this floor."""
     steps = round(seconds / period_s)
     before = _steal_jiffies()
-    done = subprocess.run([sys.executable, "-c", _FLOOR, str(RT_PRIORITY), str(cpu),
+    done = subprocess.run([sys.executable, "-m", "tools.bench.floor", str(RT_PRIORITY), str(cpu),
                            str(period_s), str(steps)], capture_output=True, text=True,
                           check=True, timeout=seconds + 120)
     found = json.loads(done.stdout.strip().splitlines()[-1])
@@ -238,7 +219,7 @@ def platform_floor(seconds: float, cpu: int = 0, period_s: float = 1e-3) -> dict
 
 
 def _hil_figures(out) -> dict:
-    from tools.run import load_stats
+    from tools.drivers.pair import load_stats
 
     stats = load_stats(out)
     if set(stats) != {"emulator", "controller"}:
@@ -265,22 +246,23 @@ def _hil_figures(out) -> dict:
 def hil_bench(duration: float = 60.0) -> dict:
     """Real-time I-A runs with SCHED_FIFO, pinning and mlockall, idle and with the controller's
     core loaded by a bounded busy process, beside raw UDP and Zenoh ping-pongs."""
-    from tools.pingpong import udp_pingpong, zenoh_pingpong
-    from tools.run import run_pair
+    from tools.drivers.pair import run_pair
+    from tools.harness.pingpong import udp_pingpong, zenoh_pingpong
 
     rt = ["--rt-priority", str(RT_PRIORITY), "--mlock"]
-    paced = round(HIL_PINGPONG_S / ADDON_TS)
-    result = {"duration_s": duration, "deadline_s": HIL_DEADLINE_S,
-              "udp_pingpong": udp_pingpong(priority=RT_PRIORITY),
-              "zenoh_pingpong": zenoh_pingpong(priority=RT_PRIORITY),
-              "zenoh_pingpong_paced": zenoh_pingpong(paced, RT_PRIORITY, ADDON_TS),
-              "platform_floor": platform_floor(duration / 2)}
+    paced = round(HIL_PINGPONG_S / SAMPLE_TIME_S)
+    result: dict[str, Any] = {
+        "duration_s": duration, "deadline_s": HIL_DEADLINE_S,
+        "udp_pingpong": udp_pingpong(priority=RT_PRIORITY),
+        "zenoh_pingpong": zenoh_pingpong(priority=RT_PRIORITY),
+        "zenoh_pingpong_paced": zenoh_pingpong(paced, RT_PRIORITY, SAMPLE_TIME_S),
+        "platform_floor": platform_floor(duration / 2)}
     with tempfile.TemporaryDirectory() as tmp:
         for case in ("idle", "loaded"):
             out = Path(tmp) / case
             busy = None
             if case == "loaded":
-                busy = subprocess.Popen([sys.executable, "-c", _BUSY, "1",
+                busy = subprocess.Popen([sys.executable, "-m", "tools.bench.busy", "1",
                                          str(duration + 30)])
             before = _steal_jiffies()
             try:
@@ -330,7 +312,7 @@ SOAK_SAMPLE_S = 10.0
 def soak_bench(seconds: float, scenario: str) -> dict:
     """A long real-time run (SCHED_FIFO, pinned, mlockall): both processes' RSS every
     SOAK_SAMPLE_S, overruns and misses, and what the run left on disk."""
-    from tools.run import child_commands, free_port, stop_process
+    from tools.drivers.pair import child_commands, free_port, stop_process
 
     rt = ["--rt-priority", str(RT_PRIORITY), "--mlock"]
     with tempfile.TemporaryDirectory() as tmp:
@@ -341,7 +323,7 @@ def soak_bench(seconds: float, scenario: str) -> dict:
         logs = [(out / f"{role}.log").open("w") for role in ("emulator", "controller")]
         procs = [subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
                  for cmd, log in zip((emulator_cmd, controller_cmd), logs, strict=True)]
-        rss = {"emulator": [], "controller": []}
+        rss: dict[str, list[tuple[float, int | None]]] = {"emulator": [], "controller": []}
         started = time.monotonic()
         try:
             while procs[0].poll() is None and time.monotonic() - started < seconds + 120:
@@ -395,7 +377,7 @@ TABLE2_TARGET_S = 300.0
 
 def study_bench() -> dict:
     """Wall time of the whole Table II study, writing every output, in a scratch folder."""
-    from tools.study import table2
+    from tools.studies.table2 import table2
 
     with tempfile.TemporaryDirectory() as scratch:
         started = time.perf_counter()
@@ -426,8 +408,8 @@ def addon_trace() -> dict:
     plant = make_plant(scenario, "pi+st")
     plant.reset()
     addon = make_addon(LAYOUT_TWO_AREA, "pi+st")
-    n = round(scenario.duration_s / ADDON_TS)
-    every = round(ADDON_TS / plant.dt)
+    n = round(scenario.duration_s / SAMPLE_TIME_S)
+    every = round(SAMPLE_TIME_S / plant.dt)
     inputs = np.empty((n, 3))
     states = []
     for k in range(n):
@@ -452,10 +434,11 @@ def addon_bench(repeats: int = 5) -> dict:
     gc.freeze()
     gc.disable()
     try:
-        parts, replayed = [], None
+        parts: list[np.ndarray] = []
+        replayed: list[str] = []
         for _ in range(repeats):
             addon = make_addon(LAYOUT_TWO_AREA, "pi+st")
-            states = []
+            states: list[str] = []
 
             def call(k, addon=addon, states=states):
                 addon.step(inputs[k, 0], inputs[k, 1], inputs[k, 2])
@@ -487,7 +470,7 @@ ADAPTIVE_TARGET_S = 1800.0
 def adaptive_bench() -> dict:
     """The reduced adaptive study (``upfc-hil study adaptive --quick``), timed, in a scratch
     folder; the whole study's wall time is in its own output (adaptive.md)."""
-    from tools.adaptive_study import reduced, run_study
+    from tools.studies.adaptive import reduced, run_study
 
     with tempfile.TemporaryDirectory() as scratch:
         started = time.perf_counter()
@@ -523,7 +506,7 @@ def controller_bench(repeats: int = 5) -> dict:
     finally:
         gc.enable()
         gc.unfreeze()
-    result = {
+    result: dict[str, Any] = {
         "trace": "SISO plant (21), 60 s at Ts = 20 ms, seed 1, closed loop",
         "step": _percentiles(step),
         "identifier": _percentiles(ident),

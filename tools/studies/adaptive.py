@@ -29,10 +29,11 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, replace
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from bridge.wire import LAYOUT_TWO_AREA
+from bridge.wire import LAYOUT_TWO_AREA, SAMPLE_TIME_S
 from controller.addon import SelfTuningAddon
 from controller.profiles import make_addon, warm_model
 from emulator.ambient import Ambient
@@ -40,8 +41,8 @@ from emulator.modes import jacobian
 from emulator.power_flow import PowerFlowError
 from emulator.scenarios import DISTURBANCES, Event, parse_scenario
 from emulator.two_area import Condition, TwoAreaPlant
-from tools.figures import pyplot
-from tools.ringdown import RingdownError, analyse, dominant_mode
+from tools.analysis.figures import pyplot
+from tools.analysis.ringdown import RingdownError, analyse, dominant_mode
 
 SETTINGS = ("pi", "pi+st-fixed", "pi+st", "pi+st-warm", "oracle")
 OPEN_CASE = "open+"
@@ -72,7 +73,7 @@ class AdaptiveStudy:
     window_s: float = 20.0
     window_delay_s: float = 0.5
     dt: float = 1e-3
-    addon: tuple[tuple[str, object], ...] = ()
+    addon: tuple[tuple[str, Any], ...] = ()
     """Overrides of the self-tuning add-on's parameters (pi+st, its warm start, the oracle)."""
     warm_start_seeds: tuple[int, ...] | None = (1, 2, 3)
     """The warm-start check's ambient seeds (None: no check)."""
@@ -128,7 +129,7 @@ class _Recorder:
 def _advance(plant: TwoAreaPlant, ctl, until_s: float, rec: _Recorder) -> bool:
     """Step plant and add-on to ``until_s``; False when synchronism was lost (the two areas'
     machines 180 degrees apart from where they started; the run stops)."""
-    every = round(0.02 / plant.dt)
+    every = round(SAMPLE_TIME_S / plant.dt)
     k = round(plant.time / plant.dt)
     k_end = round(until_s / plant.dt)
     reference = rec.data[0, 2] if rec.n else None
@@ -284,12 +285,12 @@ def oracle_model(condition: Condition, dt: float = 1e-3, probe_s: float = 60.0,
                  addon: dict | None = None) -> dict:
     """The add-on's own identifier fitted offline at ``condition``: ``probe_s`` of its probe
     (+-0.05) on the plant without ambient excitation."""
-    addon = SelfTuningAddon(**{**(addon or {}), "commission_s": probe_s,
-                               "probe_amplitude": 0.05})
+    identifier = SelfTuningAddon(**{**(addon or {}), "commission_s": probe_s,
+                                    "probe_amplitude": 0.05})
     plant = TwoAreaPlant(condition, "pi+st", dt)
     plant.reset()
-    _advance(plant, addon, probe_s + 0.1, _Recorder(round(probe_s / dt) + 200, dt, 0.0))
-    return addon.model()
+    _advance(plant, identifier, probe_s + 0.1, _Recorder(round(probe_s / dt) + 200, dt, 0.0))
+    return identifier.model()
 
 
 def run_study(out: Path, study: AdaptiveStudy = AdaptiveStudy(), workers: int | None = None,
@@ -356,7 +357,7 @@ def case_table(rows: list[dict], study: AdaptiveStudy) -> list[dict]:
     """One row per case (condition, disturbance, quiet time) that counts: each setting's
     median over seeds of the RMS ratio to pi (same seed), damping, saturated share and
     excitation cost (quiet std minus pi's)."""
-    by = {}
+    by: dict[tuple[float, float, str, float], dict[str, dict[int, dict]]] = {}
     for r in rows:
         by.setdefault((r["p78_mw"], r["tie_km"], r["disturbance"], r["quiet_s"]), {}) \
             .setdefault(r["setting"], {})[r["seed"]] = r
@@ -612,7 +613,7 @@ def warm_start(workers: int | None = None, seeds: tuple[int, ...] = (1, 2, 3)) -
                              mp_context=get_context("spawn")) as pool:
         rows = list(pool.map(_warm_run, jobs))
     by = {(r["fault_s"], r["seed"], r["setting"]): r["rms_mw"] for r in rows}
-    ratios = {"no ambient": {}, "ambient": {}}
+    ratios: dict[str, dict[float, float]] = {"no ambient": {}, "ambient": {}}
     for f in WARM_FAULT_S:
         ratios["no ambient"][f] = by[(f, None, "pi+st")] / by[(f, None, "pi")]
         ratios["ambient"][f] = float(np.median([by[(f, s, "pi+st")] / by[(f, s, "pi")]

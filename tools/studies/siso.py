@@ -1,8 +1,8 @@
 """The paper's SISO test (Section III-C, Figs. 6-8) as a batch study.
 
 The unstable plant of eq. (21) under the self-tuning controller, a +-0.1 reference switching
-every second, white equation noise; everything SPEC-ST sections 6 and 10 fix. Runs as fast as
-the machine allows (batch mode: no clock, no transport).
+every second, white equation noise; everything docs/CONTROLLER-SPEC.md sections 6 and 10 fix.
+Runs as fast as the machine allows (batch mode: no clock, no transport).
 """
 
 import json
@@ -11,20 +11,21 @@ import time
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from bridge.recording import save_columns
-from bridge.wire import LAYOUT_SISO
+from bridge.wire import LAYOUT_SISO, SAMPLE_TIME_S
 from controller import SelfTuningController
 from controller.pole_shift import pole_shift_gains
 from controller.profiles import addon_profile
 from controller.self_tuning import theta_names
 from emulator.siso_rig import SisoRig
-from tools.figures import pyplot
+from tools.analysis.figures import pyplot
 
 NA = 3
-"""Order of A-hat and of B-hat: the third-order model of SPEC-ST 6 (na = nb)."""
+"""Order of A-hat and of B-hat: the third-order model of docs/CONTROLLER-SPEC.md 6 (na = nb)."""
 THETA_NAMES = tuple(theta_names(NA, NA))
 POLE_TIMES_S = (1.0, 10.0, 30.0, math.inf)
 """Instants of the Fig. 8 snapshots: early, identified, converged, and the last sample."""
@@ -32,11 +33,12 @@ POLE_TIMES_S = (1.0, 10.0, 30.0, math.inf)
 
 @dataclass(frozen=True)
 class SisoCase:
-    """One SISO run; defaults are the spec's reference configuration (SPEC-ST 6, 7.4a, 9)."""
+    """One SISO run; defaults are the spec's reference configuration (docs/CONTROLLER-SPEC.md 6,
+    7.4a, 9)."""
 
     duration: float = 60.0
     seed: int = 1
-    ts: float = 0.02
+    ts: float = SAMPLE_TIME_S
     switch_every: int = 50
     ref_amp: float = 0.1
     noise_std: float = 0.001
@@ -171,7 +173,7 @@ def _closed_loop_poles(a: np.ndarray, b: np.ndarray, f: np.ndarray, g: np.ndarra
     """Roots of A F + B G (B with its delay) in z; trailing near-zero terms are exact zeros.
 
     Without that trim np.roots resolves the multiple root at z = 0 only to about 1e-8
-    (SPEC-ST 8: |T_k| <= 1e-12 max|T| counts as zero).
+    (docs/CONTROLLER-SPEC.md 8: |T_k| <= 1e-12 max|T| counts as zero).
     """
     T = np.convolve(np.r_[1.0, a], np.r_[1.0, f]) + np.convolve(np.r_[0.0, b], g)
     k = T.size
@@ -232,7 +234,7 @@ def pole_snapshots(run: SisoRun, samples: Iterable[int]) -> list[PoleSnapshot]:
     return snapshots
 
 
-def sweep(seeds: range, **case_fields: object) -> dict:
+def sweep(seeds: range, **case_fields: Any) -> dict:
     """Run one case over several seeds; the aggregate the issue's acceptance bar is about."""
     summaries = [run_siso(SisoCase(seed=s, **case_fields)).summary for s in seeds]
     err10 = [s["param_error_10s"] for s in summaries]

@@ -13,35 +13,12 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from contextlib import contextmanager
 
 import numpy as np
 
 from bridge.clock import hold_wakeup_latency
-
-_UDP_ECHO = """
-import socket, sys
-s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-s.bind(("127.0.0.1", 0))
-print(s.getsockname()[1], flush=True)
-s.settimeout(30)
-for _ in range(int(sys.argv[1])):
-    data, peer = s.recvfrom(128)
-    s.sendto(data, peer)
-"""
-
-_ZENOH_ECHO = """
-import sys
-from bridge.session import SessionOptions, open_session, realtime_publisher
-opts = SessionOptions(listen=(sys.argv[2],))
-with open_session(opts) as session:
-    pong = realtime_publisher(session, "pingpong/pong")
-    sub = session.declare_subscriber("pingpong/ping")
-    print("ready", flush=True)
-    for _ in range(int(sys.argv[1])):
-        sample = sub.recv()
-        pong.put(sample.payload.to_bytes())
-"""
 
 
 def _summary(ns: np.ndarray) -> dict:
@@ -74,22 +51,19 @@ def _realtime(priority: int | None):
 
 def udp_pingpong(count: int = 5000, priority: int | None = None,
                  interval_s: float = 0.0) -> dict:
-    echo = subprocess.Popen([sys.executable, "-c", _UDP_ECHO, str(count)],
+    echo = subprocess.Popen([sys.executable, "-m", "tools.harness.udp_echo", str(count)],
                             stdout=subprocess.PIPE, text=True)
+    assert echo.stdout is not None  # stdout=PIPE
     try:
         port = int(echo.stdout.readline())
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.settimeout(5)
         payload = b"x" * 64
-        times = np.empty(count, dtype=np.int64)
-        with _realtime(priority):
-            begin = time.monotonic_ns()
-            for k in range(count):
-                _pace(begin, k, interval_s)
-                start = time.monotonic_ns()
-                sock.sendto(payload, ("127.0.0.1", port))
-                sock.recvfrom(128)
-                times[k] = time.monotonic_ns() - start
+        def round_trip() -> None:
+            sock.sendto(payload, ("127.0.0.1", port))
+            sock.recvfrom(128)
+
+        times = _time_round_trips(round_trip, count, priority, interval_s)
         sock.close()
         return {**_summary(times), "interval_s": interval_s}
     finally:
@@ -105,14 +79,30 @@ def _pace(start_ns: int, k: int, interval_s: float) -> None:
             time.sleep(remaining / 1e9)
 
 
+def _time_round_trips(round_trip: Callable[[], None], count: int, priority: int | None,
+                      interval_s: float) -> np.ndarray:
+    """Nanoseconds of each of ``count`` round trips, paced ``interval_s`` apart (back to back
+    at 0), under SCHED_FIFO ``priority`` when given."""
+    times = np.empty(count, dtype=np.int64)
+    with _realtime(priority):
+        begin = time.monotonic_ns()
+        for k in range(count):
+            _pace(begin, k, interval_s)
+            start = time.monotonic_ns()
+            round_trip()
+            times[k] = time.monotonic_ns() - start
+    return times
+
+
 def zenoh_pingpong(count: int = 5000, priority: int | None = None,
                    interval_s: float = 0.0) -> dict:
     from bridge.session import SessionOptions, open_session, realtime_publisher
-    from tools.run import free_port
+    from tools.drivers.pair import free_port
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    echo = subprocess.Popen([sys.executable, "-c", _ZENOH_ECHO, str(count + 100), endpoint],
-                            stdout=subprocess.PIPE, text=True)
+    echo = subprocess.Popen([sys.executable, "-m", "tools.harness.zenoh_echo", str(count + 100),
+                             endpoint], stdout=subprocess.PIPE, text=True)
+    assert echo.stdout is not None  # stdout=PIPE
     try:
         if echo.stdout.readline().strip() != "ready":
             raise RuntimeError("zenoh echo did not start")
@@ -128,15 +118,12 @@ def zenoh_pingpong(count: int = 5000, priority: int | None = None,
                 time.sleep(0.01)
             while pong.try_recv() is not None:
                 pass
-            times = np.empty(count, dtype=np.int64)
-            with _realtime(priority):
-                begin = time.monotonic_ns()
-                for k in range(count):
-                    _pace(begin, k, interval_s)
-                    start = time.monotonic_ns()
-                    ping.put(payload)
-                    pong.recv()
-                    times[k] = time.monotonic_ns() - start
+
+            def round_trip() -> None:
+                ping.put(payload)
+                pong.recv()
+
+            times = _time_round_trips(round_trip, count, priority, interval_s)
         return {**_summary(times), "interval_s": interval_s}
     finally:
         echo.kill()

@@ -11,7 +11,7 @@ overwritten before a good copy exists.
 import subprocess
 from pathlib import Path
 
-from tools.view import find_recordings, rerun_binary
+from tools.recordings.view import find_recordings, rerun_binary
 
 
 class RepairError(ValueError):

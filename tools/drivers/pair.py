@@ -71,7 +71,7 @@ def run_pair(scenario: str, duration: float, out: Path, mode: str = "realtime",
                                           stderr=subprocess.STDOUT if quiet else None),
              "controller": subprocess.Popen(controller_cmd, stdout=logs["controller"],
                                             stderr=subprocess.STDOUT if quiet else None)}
-    stopping = {"signal": None}
+    stopping: dict[str, str | None] = {"signal": None}
 
     def on_signal(signum, _frame):
         stopping["signal"] = signal.Signals(signum).name

@@ -29,8 +29,8 @@ import rerun_cli
 from rerun.experimental import ViewerClient, ViewerState
 
 from bridge.telemetry import PLANT_TIME, default_blueprint
-from tools.arguments import positive_float
-from tools.run import free_port
+from tools.cli.arguments import positive_float
+from tools.drivers.pair import free_port
 
 LOOPBACK = "127.0.0.1"
 STABLE_SHOTS = 3
@@ -237,8 +237,12 @@ def screenshot(run_dir: Path, png_path: Path, *, width: int = 1920, height: int 
     return png_path
 
 
+HELP = ("open a run folder's recordings in the Rerun viewer, or save a screenshot of "
+        "them")
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The ``view`` subcommand's arguments (cli.py wires the subparser)."""
+    """The ``view`` subcommand's arguments (``tools.cli`` registers the command)."""
     parser.add_argument("run_dir", type=Path, help="run folder: its *.rrd are opened together")
     how = parser.add_mutually_exclusive_group()
     how.add_argument("--screenshot", type=Path, metavar="FILE.png",

@@ -10,16 +10,15 @@ from pathlib import Path
 import numpy as np
 
 from bridge.delay import DelayLine
+from bridge.entities import BATCH, legends
 from bridge.recording import save_columns
-from bridge.wire import ADDON_VARIANTS, CONTROL_STATUS, LAYOUT_TWO_AREA
+from bridge.wire import ADDON_VARIANTS, CONTROL_STATUS, LAYOUT_TWO_AREA, SAMPLE_TIME_S
 from controller.addon import SelfTuningAddon
 from controller.profiles import make_addon
 from emulator import dynamics as dyn
 from emulator.scenarios import Scenario
 from emulator.two_area import MachineModel, TwoAreaPlant, UpfcModel, plant_setting
 
-ST_SAMPLE_S = 0.02
-"""The add-on's sample time (the paper's 20 ms)."""
 COLUMNS = ("t", "p78_mw", "q78_mvar", "p_line_mw", "q_line_mvar", "v7_pu", "v_dc_pu", "m_se",
            "delta_m_se", "m_sh", "delta_sh", "omega_g1", "omega_g2", "omega_g3", "omega_g4",
            "alpha", "status", "mode_hz", "mode_damping", "validity", "validity_identifier")
@@ -28,6 +27,11 @@ between its samples): alpha, its status code (``bridge.wire.CONTROL_STATUS``), t
 and damping ratio of the mode its law works on, and the validity scores of its model in
 service and of its identifier's estimate. An add-on run then adds the identified parameters
 (``a1`` .. ``a_n``, ``b1`` .. ``b_n``)."""
+COLUMN = {name: k for k, name in enumerate(COLUMNS)}
+"""Each column's index: code addresses columns by name, never by position."""
+FLOWS = slice(COLUMN["p78_mw"], COLUMN["q_line_mvar"] + 1)
+"""P78, Q78 and the UPFC line's P and Q: the plant's ``alg`` order (``A_P78 .. A_QLINE``)."""
+SPEEDS = slice(COLUMN["omega_g1"], COLUMN["omega_g4"] + 1)
 
 
 @dataclass
@@ -80,14 +84,18 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
     plant = make_plant(scenario, setting, dt) if plant is None else plant
     plant.reset()
     n = round(duration / dt)
-    every = max(1, round(ST_SAMPLE_S / dt))
+    every = max(1, round(SAMPLE_TIME_S / dt))
     ctl = None
-    columns = COLUMNS
+    columns: tuple[str, ...] = COLUMNS
     if setting in ADDON_VARIANTS:
         ctl = make_addon(LAYOUT_TWO_AREA, setting, st_params, addon_model)
         columns += tuple(ctl.theta_names)
     data = np.empty((n, len(columns)))
-    addon = np.full(len(columns) - COLUMNS.index("alpha"), np.nan)
+    addon = np.full(len(columns) - COLUMN["alpha"], np.nan)
+    t_col, p78_col, v7_col, vdc_col, mse_col, u_col, msh_col, dsh_col, g1_col = (
+        COLUMN[name] for name in ("t", "p78_mw", "v7_pu", "v_dc_pu", "m_se", "delta_m_se",
+                                  "m_sh", "delta_sh", "omega_g1"))
+    flows, speeds, addon_cols = FLOWS, SPEEDS, slice(COLUMN["alpha"], None)
     omega_rows = [k * dyn.N_STATES + dyn.OMEGA for k in range(len(plant.gen_rows))]
     vdc_row = plant.x.size - dyn.N_UPFC + dyn.U_VDC
     alg = plant.alg
@@ -111,17 +119,17 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
             plant.u = u
         plant.step()
         row = data[k]
-        row[0] = plant.time - dt
-        row[1:5] = alg[dyn.A_P78 : dyn.A_QLINE + 1] * 100.0
-        row[5] = alg[dyn.A_V7]
-        row[6] = plant.x[vdc_row]
-        row[7] = alg[dyn.A_MSE]
-        row[8] = alg[dyn.A_U]
-        row[9] = alg[dyn.A_MSH]
-        row[10] = alg[dyn.A_DSH]
-        row[11:15] = plant.x[omega_rows]
-        row[15:] = addon
-        if not np.isfinite(row[1]) or abs(row[11] - 1.0) > 0.2:
+        row[t_col] = plant.time - dt
+        row[flows] = alg[dyn.A_P78 : dyn.A_QLINE + 1] * 100.0
+        row[v7_col] = alg[dyn.A_V7]
+        row[vdc_col] = plant.x[vdc_row]
+        row[mse_col] = alg[dyn.A_MSE]
+        row[u_col] = alg[dyn.A_U]
+        row[msh_col] = alg[dyn.A_MSH]
+        row[dsh_col] = alg[dyn.A_DSH]
+        row[speeds] = plant.x[omega_rows]
+        row[addon_cols] = addon
+        if not np.isfinite(row[p78_col]) or abs(row[g1_col] - 1.0) > 0.2:
             data = data[: k + 1]
             break
     wall = time.perf_counter() - started
@@ -164,7 +172,7 @@ def summarise(result: SimulationResult, n_planned: int, ctl, events: list[dict])
         "p78_swing_first_5s_mw": swing_first,
         "p78_swing_last_5s_mw": swing_last,
         "p78_swing_by_5s_window_mw": windows,
-        "max_speed_deviation": float(np.max(np.abs(result.data[:, 11:15] - 1.0))),
+        "max_speed_deviation": float(np.max(np.abs(result.data[:, SPEEDS] - 1.0))),
         "max_abs_delta_m_se": float(np.max(np.abs(result.column("delta_m_se")))),
     }
     if ctl is not None:
@@ -193,7 +201,7 @@ def write_outputs(result: SimulationResult, out: Path) -> dict[str, Path]:
         "plant/output": np.column_stack([col("p78_mw"), col("p_line_mw")]),
         "plant/m_se": np.column_stack([col("m_se"), col("delta_m_se")]),
         "plant/voltages": np.column_stack([col("v7_pu"), col("v_dc_pu")]),
-        "plant/speeds": result.data[:, 11:15],
+        "plant/speeds": result.data[:, SPEEDS],
         "controller/alpha": col("alpha"),
         "controller/mode": np.column_stack([col("mode_hz"), 100.0 * col("mode_damping")]),
         "controller/validity": np.column_stack([col("validity"),
@@ -201,13 +209,7 @@ def write_outputs(result: SimulationResult, out: Path) -> dict[str, Path]:
         "controller/status": col("status"),
         **({"controller/theta": result.data[:, len(COLUMNS):]}
            if len(result.columns) > len(COLUMNS) else {}),
-    }, names={"plant/output": ["P78 (MW)", "UPFC line P (MW)"],
-              "plant/m_se": ["m_se", "delta m_se (u)"],
-              "plant/voltages": ["V7", "V_dc"],
-              "plant/speeds": ["G1", "G2", "G3", "G4"],
-              "controller/mode": ["mode frequency (Hz)", "mode damping (%)"],
-              "controller/validity": ["model in service", "identifier's estimate"],
-              "controller/theta": list(result.columns[len(COLUMNS):])},
+    }, names={**legends(BATCH), "controller/theta": list(result.columns[len(COLUMNS):])},
         notes=[(e["t"], "events/controller", f"add-on: {e['status']}")
                for e in result.summary.get("addon_events", [])])
     return paths

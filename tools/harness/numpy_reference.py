@@ -67,8 +67,8 @@ class NumpySelfTuning:
         p_phi = self.P @ phi
         gain = p_phi / (self.rho + phi @ p_phi)
         step = gain * eps
-        n2 = np.linalg.norm(step)
-        n1 = max(np.linalg.norm(self.theta), cfg.n1_floor)
+        n2 = float(np.linalg.norm(step))
+        n1 = max(float(np.linalg.norm(self.theta)), cfg.n1_floor)
         beta = 1.0
         if cfg.constrained and self.t >= cfg.constrain_after and n2 / n1 > cfg.beta0:
             beta = {"paper": cfg.beta0 / n2, "capped": min(1.0, cfg.beta0 / n2),
@@ -118,6 +118,7 @@ class NumpySelfTuning:
                 better = abs(alpha - self.alpha) < abs(best[0] - self.alpha)
             if better:
                 best = (alpha, u, viol, r)
+        assert best is not None  # the candidates hold lo and hi at least
         return best[0], best[1]
 
     def step(self, y: float, y_ref: float = 0.0, u_applied: float | None = None) -> float:

@@ -22,17 +22,18 @@ defaults below, and a test checks that it reproduces.
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.signal import lfilter
 
+from bridge.wire import SAMPLE_TIME_S
 from controller.addon import SelfTuningAddon
 from controller.profiles import ADDON_CONDITIONING
 from controller.self_tuning import prefilter_coefficients
 from emulator.ambient import Ambient
 from emulator.scenarios import CONDITIONS
 from emulator.two_area import TwoAreaPlant
-from tools.simulate import ST_SAMPLE_S
 
 
 @dataclass(frozen=True)
@@ -60,8 +61,8 @@ def probe_data(probe: Probe) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"bad probe {probe}")
     plant = TwoAreaPlant(CONDITIONS[probe.condition], "pi+st", probe.dt)
     plant.reset()
-    every = round(ST_SAMPLE_S / probe.dt)
-    n = round(probe.duration_s / ST_SAMPLE_S)
+    every = round(SAMPLE_TIME_S / probe.dt)
+    n = round(probe.duration_s / SAMPLE_TIME_S)
     rng = np.random.default_rng(probe.seed)
     raw = np.empty(n)
     applied = np.empty(n)
@@ -72,7 +73,7 @@ def probe_data(probe: Probe) -> tuple[np.ndarray, np.ndarray]:
         for _ in range(every):
             plant.step()
     c = prefilter_coefficients(ADDON_CONDITIONING["washout_s"],
-                               ADDON_CONDITIONING["lowpass_hz"], ST_SAMPLE_S)
+                               ADDON_CONDITIONING["lowpass_hz"], SAMPLE_TIME_S)
     return lfilter(c[:3], np.r_[1.0, c[3:]], raw), applied
 
 
@@ -90,12 +91,13 @@ def fit_arx(y: np.ndarray, u: np.ndarray, na: int, nb: int, first: int) -> tuple
 
 def commission(probe: Probe = Probe()) -> dict:
     """The model for the add-on's profile, with how it was made and how well it fits."""
-    na, nb = ADDON_CONDITIONING["na"], ADDON_CONDITIONING["nb"]
+    # orders: ints in the profile (its dict's values type as float, the filter's being floats)
+    na, nb = int(ADDON_CONDITIONING["na"]), int(ADDON_CONDITIONING["nb"])
     y, u = probe_data(probe)
-    theta, rms = fit_arx(y, u, na, nb, round(probe.settle_s / ST_SAMPLE_S))
+    theta, rms = fit_arx(y, u, na, nb, round(probe.settle_s / SAMPLE_TIME_S))
     a_roots = np.roots(np.r_[1.0, theta[:na]])
-    s = np.log(a_roots.astype(complex)) / ST_SAMPLE_S
-    return {"theta": theta.tolist(), "na": na, "nb": nb, "ts": ST_SAMPLE_S,
+    s = np.log(a_roots.astype(complex)) / SAMPLE_TIME_S
+    return {"theta": theta.tolist(), "na": na, "nb": nb, "ts": SAMPLE_TIME_S,
             "conditioning": dict(ADDON_CONDITIONING),
             "probe": {k: getattr(probe, k) for k in Probe.__dataclass_fields__},
             "fit_residual_rms": rms, "signal_rms": float(np.std(y)),
@@ -121,15 +123,16 @@ def commission_addon(condition: str = "II", seed: int = 1, probe_amplitude: floa
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}; use {', '.join(CONDITIONS)}")
     ambient = Ambient(seed=seed)
-    addon = SelfTuningAddon(**{k: v for k, v in (("probe_amplitude", probe_amplitude),
-                                                 ("commission_s", commission_s))
-                               if v is not None})
+    overrides: dict[str, Any] = {k: v for k, v in (("probe_amplitude", probe_amplitude),
+                                                   ("commission_s", commission_s))
+                                 if v is not None}
+    addon = SelfTuningAddon(**overrides)
     probe_amplitude = addon.config.probe_amplitude
     commission_s = addon.config.commission_s
     plant = TwoAreaPlant(CONDITIONS[condition], "pi+st", dt, ambient=ambient)
     plant.reset()
-    every = round(ST_SAMPLE_S / dt)
-    limit = round(4 * commission_s / ST_SAMPLE_S)
+    every = round(SAMPLE_TIME_S / dt)
+    limit = round(4 * commission_s / SAMPLE_TIME_S)
     for _ in range(limit):
         plant.u = addon.step(*plant.controller_inputs())
         if addon.in_service:

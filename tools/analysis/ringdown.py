@@ -38,6 +38,7 @@ import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -357,7 +358,7 @@ def _split(z: np.ndarray, s: np.ndarray,
     """Oscillatory modes (one per conjugate pair, plus any pole at the Nyquist frequency, a
     negative real z) and aperiodic terms (positive real z)."""
     modes = []
-    aperiodic = []
+    aperiodic: list[dict[str, Any]] = []
     for zi, pole, residue in zip(z, s, residues, strict=True):
         if zi.imag < 0.0:
             continue  # the conjugate of a pair, reported through its partner

@@ -21,7 +21,7 @@ import numpy as np
 
 from bridge.stats import PERCENTILES
 from emulator import dynamics as dyn
-from tools.figures import pyplot
+from tools.analysis.figures import pyplot
 
 REPORT_NAME = "report.md"
 TRAJECTORY_FIGURE = "report-trajectory.png"
@@ -253,8 +253,8 @@ def _timing_table(stats: dict[str, dict]) -> str | None:
 
 def _rejected_table(stats: dict[str, dict]) -> str:
     roles = list(stats)
-    by_role = {r: _get(stats[r], "frames", "rejected") for r in roles}
-    by_role = {r: v if isinstance(v, dict) else {} for r, v in by_role.items()}
+    recorded = {r: _get(stats[r], "frames", "rejected") for r in roles}
+    by_role = {r: v if isinstance(v, dict) else {} for r, v in recorded.items()}
     reasons = list(dict.fromkeys(k for counts in by_role.values() for k in counts))
     rows = [[reason, *(by_role[r].get(reason, 0) for r in roles)] for reason in reasons
             if any(by_role[r].get(reason) for r in roles)]
@@ -482,8 +482,11 @@ def render_report(run_dir: Path) -> Path:
     return path
 
 
+HELP = "render a run folder to DIR/report.md"
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The ``report`` subcommand's arguments (cli.py wires the subparser)."""
+    """The ``report`` subcommand's arguments (``tools.cli`` registers the command)."""
     parser.add_argument("run_dir", type=Path, metavar="DIR",
                         help="run folder: writes DIR/report.md and the figures it links")
 

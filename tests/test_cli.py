@@ -1,0 +1,63 @@
+"""The command line's contracts: every command registered and documented, options named as
+their flags, and ``upfc-hil run`` passing its flags on to both children."""
+
+import argparse
+import dataclasses
+
+import pytest
+
+from controller.process import ControllerOptions
+from emulator.process import EmulatorOptions
+from tools.cli import COMMANDS, build_parser
+from tools.cli import controller as controller_command
+from tools.cli import emulator as emulator_command
+from tools.cli.run import child_flags
+
+NOT_FLAGS = {"session", "max_catchup", "record_every"}
+"""Option fields the command line sets itself or leaves at their defaults."""
+
+
+def _parser_of(command) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser()
+    command.add_arguments(parser)
+    return parser
+
+
+@pytest.mark.parametrize("name", [name for name, _ in COMMANDS])
+def test_every_command_has_help(name, capsys):
+    with pytest.raises(SystemExit) as done:
+        build_parser().parse_args([name, "--help"])
+    assert done.value.code == 0
+    assert "usage: upfc-hil" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(("options", "command"), [(EmulatorOptions, emulator_command),
+                                                  (ControllerOptions, controller_command)])
+def test_every_option_is_named_as_its_flag(options, command):
+    dests = {action.dest for action in _parser_of(command)._actions}
+    fields = {f.name for f in dataclasses.fields(options)} - NOT_FLAGS
+    assert fields <= dests, f"fields without a flag of that name: {sorted(fields - dests)}"
+
+
+def test_run_passes_every_shared_flag_to_the_children():
+    args = build_parser().parse_args([
+        "run", "--rt-priority", "80", "--pin", "--mlock", "--controller", "pi+st-fixed",
+        "--ambient-seed", "3", "--ambient", "--no-probe", "--model-in", "m.json",
+        "--model-out", "o.json", "--credentials", "c.json", "--viewer", "rerun+http://h:1"])
+    emulator_argv, controller_argv = child_flags(args, args.viewer)
+    emulator = _parser_of(emulator_command).parse_args(emulator_argv)
+    controller = _parser_of(controller_command).parse_args(controller_argv)
+    assert (emulator.rt_priority, emulator.mlock, emulator.cpu) == (80, True, 0)
+    assert (controller.rt_priority, controller.mlock, controller.cpu) == (80, True, 1)
+    assert emulator.controller == controller.addon == "pi+st-fixed"
+    assert (emulator.ambient, emulator.ambient_seed) == (True, 3)
+    assert (controller.probe, str(controller.model_in), str(controller.model_out)) == (
+        False, "m.json", "o.json")
+    assert emulator.secure and controller.secure
+    assert str(emulator.credentials) == str(controller.credentials) == "c.json"
+    assert emulator.viewer == controller.viewer == "rerun+http://h:1"
+
+
+def test_run_with_defaults_passes_only_the_setting():
+    args = build_parser().parse_args(["run"])
+    assert child_flags(args, None) == (["--controller", "pi+st"], ["--addon", "pi+st"])

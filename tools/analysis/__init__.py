@@ -1,0 +1,2 @@
+"""Analysis of what runs leave: the matrix-pencil ringdown (``ringdown``), run reports
+(``report``) and the headless matplotlib set-up they share (``figures``)."""

@@ -1,0 +1,166 @@
+"""What the command line's subcommands share: argument types, the flag groups several commands
+take (each defined once), and the rebuilding of a child process's argv from parsed flags."""
+
+import argparse
+import dataclasses
+import json
+from collections.abc import Iterable
+from pathlib import Path
+
+from bridge.security import add_security_arguments
+from bridge.session import DEFAULT_PORT, SessionOptions, add_session_arguments
+from bridge.wire import SAMPLE_TIME_S
+
+
+def positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
+    return value
+
+
+def json_object(text: str) -> dict:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"not JSON: {exc}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError("expected a JSON object such as '{\"rho_inf\": 0.99}'")
+    return value
+
+
+def writable_dir(path: Path) -> Path:
+    """``path``, made; a clear exit when it cannot be written (before any work starts)."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise SystemExit(
+            f"upfc-hil: cannot write to output folder {path}: {exc.strerror}") from None
+    return path
+
+
+def add_addon_arguments(command: argparse.ArgumentParser) -> None:
+    """The self-tuning add-on's switches (batch runs, the controller process, ``run``)."""
+    command.add_argument("--no-probe", dest="probe", action="store_false",
+                         help="pi+st never excites the plant: it waits for natural excitation "
+                              "to identify it")
+    command.add_argument("--model-in", type=Path, metavar="FILE",
+                         help="start pi+st warm from this model (from --model-out)")
+    command.add_argument("--model-out", type=Path, metavar="FILE",
+                         help="write pi+st's model in service at the end of the run")
+
+
+def add_ambient_arguments(command: argparse.ArgumentParser) -> None:
+    command.add_argument("--ambient", action="store_true",
+                         help="ambient excitation on: seeded load fluctuations at buses 7 and "
+                              "9 (the scenario file's \"ambient\", or the defaults)")
+    command.add_argument("--ambient-seed", type=int, metavar="N",
+                         help="seed of the ambient excitation (implies --ambient)")
+
+
+def add_plant_model_arguments(command: argparse.ArgumentParser) -> None:
+    """Model choices of the two-area plant (batch runs and the modal analysis)."""
+    command.add_argument("--loads", choices=("impedance", "current-p"), default="impedance",
+                         help="constant impedance (default, the paper's) or constant-current "
+                              "P with constant-impedance Q (the textbook's)")
+    command.add_argument("--saturation", action="store_true",
+                         help="the textbook's exponential d-axis saturation")
+
+
+def add_realtime_arguments(command: argparse.ArgumentParser, per_process: bool) -> None:
+    """Scheduling of a paced process; ``run`` passes them to both children (``--pin`` instead
+    of ``--cpu``)."""
+    command.add_argument("--rt-priority", type=int, metavar="P",
+                         help="SCHED_FIFO priority (root); warns when refused")
+    if per_process:
+        command.add_argument("--cpu", type=int, help="pin to this CPU")
+    else:
+        command.add_argument("--pin", action="store_true",
+                             help="emulator on CPU 0, controller on 1")
+    command.add_argument("--mlock", action="store_true", help="mlockall")
+
+
+def add_process_arguments(command: argparse.ArgumentParser) -> None:
+    """What the emulator and controller processes both take."""
+    command.add_argument("--out", type=Path, default=Path("runs/rt"), help="run folder")
+    command.add_argument("--prefix", default="upfc-hil/default",
+                         help="key-expression prefix naming the run")
+    command.add_argument("--run-id", default="default",
+                         help="Rerun recording id shared by both processes")
+    command.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime")
+    command.add_argument("--port", type=int, default=DEFAULT_PORT,
+                         help="loopback port when no --listen/--connect is given")
+    command.add_argument("--wait-peer", type=positive_float, default=20.0,
+                         help="seconds to wait for the other process (20)")
+    add_realtime_arguments(command, per_process=True)
+    command.add_argument("--viewer", metavar="URL",
+                         help="also stream the recording to a live Rerun viewer, e.g. "
+                              "rerun+http://127.0.0.1:9876/proxy")
+    add_session_arguments(command)
+    add_security_arguments(command)
+
+
+def add_ts_argument(command: argparse.ArgumentParser) -> None:
+    command.add_argument("--ts", type=positive_float, default=SAMPLE_TIME_S,
+                         help=f"sample time ({SAMPLE_TIME_S:g} s, the wire contract's)")
+
+
+def forward(args: argparse.Namespace, child: argparse.ArgumentParser,
+            skip: Iterable[str] = ()) -> list[str]:
+    """The argv that gives ``child`` the values of ``args`` it also takes (by dest), for the
+    flags that differ from the child's defaults: a flag added to both parsers is passed on
+    without a third edit."""
+    skip = set(skip)
+    argv: list[str] = []
+    for action in child._actions:
+        if not action.option_strings or action.dest in skip or not hasattr(args, action.dest):
+            continue
+        value = getattr(args, action.dest)
+        if value is None or value == action.default:
+            continue
+        flag = action.option_strings[-1] if action.option_strings[-1].startswith("--") \
+            else action.option_strings[0]
+        if isinstance(action, argparse._StoreConstAction):  # store_true / store_false
+            argv.append(flag)
+        elif isinstance(action, argparse._AppendAction):
+            for item in value:
+                argv += [flag, str(item)]
+        else:
+            argv += [flag, str(value)]
+    return argv
+
+
+def options_from(args: argparse.Namespace, cls: type, **given: object):
+    """An options dataclass from the parsed flags, field by field (its fields are named as
+    the flags), with ``given`` for what is not a flag (the session, a checked folder)."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    values = {name: getattr(args, name) for name in names if hasattr(args, name)}
+    return cls(**{**values, **given})
+
+
+def secured_session(args: argparse.Namespace, role: str, listen: bool) -> SessionOptions:
+    """The process's SessionOptions, with authentication / TLS when asked for."""
+    from bridge.security import security_from_args
+    from bridge.session import options_from_args
+
+    security = security_from_args(args, role, args.prefix)
+    endpoint = (f"{'tls' if args.tls_dir else 'tcp'}/127.0.0.1:{args.port}",)
+    options = (options_from_args(args, default_listen=endpoint) if listen
+               else options_from_args(args, default_connect=endpoint))
+    return dataclasses.replace(options, security=security)

@@ -1,0 +1,38 @@
+"""``upfc-hil bench``: controller and plant costs, JIT start-up, the HIL loop (JSON)."""
+
+import argparse
+import json
+from pathlib import Path
+
+from tools.cli.arguments import positive_int
+
+HELP = "controller and plant costs, JIT start-up (JSON)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--repeats", type=positive_int, default=5,
+                        help="passes over the 60 s SISO trace (5)")
+    parser.add_argument("--out", type=Path, help="also write the JSON here")
+    parser.add_argument("--no-jit", action="store_true",
+                        help="skip the cold/warm JIT start-up measurement (~10 s)")
+    parser.add_argument("--hil", type=float, default=0.0, metavar="S",
+                        help="also run the real-time HIL benchmark, S seconds per case "
+                             "(idle, loaded); make bench uses 60")
+    parser.add_argument("--soak", type=float, default=0.0, metavar="S",
+                        help="also soak each plant (I-A, siso) for S seconds in real time "
+                             "(make soak: 1800)")
+    parser.add_argument("--study", action="store_true",
+                        help="also time the whole Table II study (make bench does)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from tools.bench.suite import run_bench
+
+    result = run_bench(repeats=args.repeats, jit=not args.no_jit, hil_s=args.hil,
+                       study=args.study, soak_s=args.soak)
+    text = json.dumps(result, indent=2) + "\n"
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+    print(text, end="")
+    return 0

@@ -1,0 +1,59 @@
+"""``upfc-hil emulator``: the plant process on its own (``upfc-hil run`` starts both)."""
+
+import argparse
+
+from bridge.wire import ADDON_VARIANTS
+from tools.cli.arguments import (
+    add_ambient_arguments,
+    add_process_arguments,
+    options_from,
+    positive_float,
+    positive_int,
+    secured_session,
+    writable_dir,
+)
+
+HELP = "the plant, paced in real time (or lockstep)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="I-A", help="siso, textbook, I-A ... IV-G "
+                        "or a scenario file")
+    parser.add_argument("--duration", type=positive_float, default=20.0)
+    parser.add_argument("--dt", type=positive_float, default=1e-3,
+                        help="plant step (the SISO plant steps at its 20 ms)")
+    parser.add_argument("--publish-every", type=positive_int, default=1,
+                        help="publish a measurement every N steps (real time)")
+    parser.add_argument("--watchdog-periods", type=positive_int, default=3,
+                        help="controller periods without a valid control before the "
+                             "add-on input returns to 0")
+    parser.add_argument("--controller", choices=("none", "pi", *ADDON_VARIANTS),
+                        default="pi+st",
+                        help="UPFC control setting of the plant (the add-on comes over "
+                             "the wire; every pi+st variant is PI plus the add-on input)")
+    add_ambient_arguments(parser)
+    parser.add_argument("--seed", type=int, default=1, help="SISO noise seed")
+    parser.add_argument("--delay", type=float, default=0.0, metavar="S",
+                        help="added transport delay of each control, plant seconds (0)")
+    parser.add_argument("--delay-jitter", type=float, default=0.0, metavar="S",
+                        help="plus a seeded random extra delay of up to S seconds (0)")
+    parser.add_argument("--meas-delay", type=float, default=0.0, metavar="S",
+                        help="added transport delay of each published measurement (0)")
+    parser.add_argument("--meas-delay-jitter", type=float, default=0.0, metavar="S")
+    parser.add_argument("--delay-seed", type=int, default=1,
+                        help="seed of both paths' jitter (1)")
+    parser.add_argument("--answer-window", type=float, metavar="S",
+                        help="at a controller sample, wait up to this long for the answer "
+                             "before stepping (default: 5 ms for the SISO plant, whose step "
+                             "is the controller's period; 0 for a faster plant)")
+    add_process_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from emulator.process import Emulator, EmulatorOptions
+
+    options = options_from(args, EmulatorOptions, out=writable_dir(args.out),
+                           session=secured_session(args, "emulator", listen=True))
+    return Emulator(options).run()
+
+

@@ -1,0 +1,43 @@
+"""``upfc-hil modes``: the electromechanical modes of the linearised plant."""
+
+import argparse
+import json
+
+from tools.cli.arguments import add_plant_model_arguments
+
+HELP = "electromechanical modes of the linearised plant"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("condition", help="textbook, I, II, III or IV")
+    parser.add_argument("--controller", choices=("none", "pi"), default="pi")
+    parser.add_argument("--json", action="store_true", help="print the modes as JSON")
+    add_plant_model_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from emulator.modes import electromechanical_modes, jacobian
+    from emulator.scenarios import CONDITIONS
+    from emulator.two_area import MachineModel, TwoAreaPlant
+
+    options = {"machine": MachineModel(saturation=args.saturation), "load_model": args.loads}
+    controller = args.controller
+    if args.condition == "textbook":
+        plant = TwoAreaPlant(None, "none", **options)
+        controller = "none (no UPFC)"
+    elif args.condition in CONDITIONS:
+        plant = TwoAreaPlant(CONDITIONS[args.condition], controller, **options)
+    else:
+        raise ValueError(f"unknown condition {args.condition!r}: use textbook or one of "
+                         f"{', '.join(CONDITIONS)}")
+    names = [g.name for g in plant.network.generators]
+    modes = electromechanical_modes(jacobian(plant.f, plant.x0), names)
+    if args.json:
+        print(json.dumps({"condition": args.condition, "controller": controller,
+                          "modes": [m.as_dict() for m in modes]}, indent=2))
+        return 0
+    print(f"electromechanical modes, {args.condition}, controller {controller}")
+    print(f"  {'freq (Hz)':>9}  {'damping (%)':>11}  participants")
+    for m in modes:
+        print(f"  {m.freq_hz:9.3f}  {100 * m.damping_ratio:11.2f}  {', '.join(m.participants)}")
+    return 0

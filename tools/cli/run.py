@@ -1,0 +1,77 @@
+"""``upfc-hil run``: the emulator and the controller as two supervised processes.
+
+The children get every flag they share with ``run`` from its parsed flags (``forward``), so a
+flag added to ``emulator`` or ``controller`` and to ``run`` reaches the child unchanged."""
+
+import argparse
+from pathlib import Path
+
+from bridge.security import add_security_arguments
+from bridge.wire import ADDON_VARIANTS
+from tools.cli import controller as controller_command
+from tools.cli import emulator as emulator_command
+from tools.cli.arguments import (
+    add_addon_arguments,
+    add_ambient_arguments,
+    add_realtime_arguments,
+    forward,
+    positive_float,
+    writable_dir,
+)
+
+HELP = "emulator and controller as two supervised processes"
+_SET_BY_RUN = ("scenario", "duration", "out", "mode", "prefix", "run_id", "port", "listen",
+               "connect", "controller", "addon", "cpu", "viewer", "secure")
+"""Flags ``tools.drivers.pair`` or this command sets for each child itself."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="I-A")
+    parser.add_argument("--duration", type=positive_float, default=30.0)
+    parser.add_argument("--out", type=Path, default=Path("runs/rt"))
+    parser.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime")
+    add_realtime_arguments(parser, per_process=False)
+    parser.add_argument("--controller", choices=ADDON_VARIANTS, default="pi+st",
+                        help="the add-on the controller runs (pi+st: the self-tuning one)")
+    add_addon_arguments(parser)
+    add_ambient_arguments(parser)
+    add_security_arguments(parser)
+    live = parser.add_mutually_exclusive_group()
+    live.add_argument("--spawn", action="store_true",
+                      help="start a Rerun viewer (bound to 127.0.0.1) and stream both "
+                           "processes' recordings to it live")
+    live.add_argument("--viewer", metavar="URL",
+                      help="stream both recordings to a running viewer at this gRPC URL")
+
+
+def _child_parser(command) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(add_help=False)
+    command.add_arguments(parser)
+    return parser
+
+
+def child_flags(args: argparse.Namespace, viewer: str | None) -> tuple[list[str], list[str]]:
+    """(emulator flags, controller flags) beyond what ``tools.drivers.pair`` gives both."""
+    both = []
+    if viewer:
+        both += ["--viewer", viewer]
+    if args.secure or args.credentials or args.tls_dir:
+        both.append("--secure")
+    emulator = [*forward(args, _child_parser(emulator_command), _SET_BY_RUN), *both,
+                "--controller", args.controller, *(["--cpu", "0"] if args.pin else [])]
+    controller = [*forward(args, _child_parser(controller_command), _SET_BY_RUN), *both,
+                  "--addon", args.controller, *(["--cpu", "1"] if args.pin else [])]
+    return emulator, controller
+
+
+def run(args: argparse.Namespace) -> int:
+    from tools.drivers.pair import run_pair
+
+    viewer = args.viewer
+    if args.spawn:
+        from tools.recordings.view import spawn_viewer
+
+        viewer = spawn_viewer()
+    emulator, controller = child_flags(args, viewer)
+    return run_pair(args.scenario, args.duration, writable_dir(args.out), args.mode,
+                    emulator, controller, scheme="tls" if args.tls_dir else "tcp")

@@ -1,0 +1,73 @@
+"""``upfc-hil simulate``: a batch run of a scenario, faster than real time."""
+
+import argparse
+import json
+from pathlib import Path
+
+from bridge.wire import ADDON_VARIANTS
+from tools.cli.arguments import (
+    add_addon_arguments,
+    add_ambient_arguments,
+    add_plant_model_arguments,
+    positive_float,
+    writable_dir,
+)
+
+HELP = "batch run of a scenario (I-A ... IV-G, textbook, or a JSON file), faster than real time"
+_SHOWN = ("completed", "p78_initial_mw", "p78_final_mw", "p78_swing_first_5s_mw",
+          "p78_swing_last_5s_mw", "max_speed_deviation", "max_abs_delta_m_se", "alpha_range",
+          "addon_mode", "addon_events")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", help="I-A ... IV-G, textbook, or a scenario .json file")
+    parser.add_argument("--controller", choices=("none", "pi", *ADDON_VARIANTS), default="pi",
+                        help="pi+st: the self-tuning add-on; pi+st-fixed: the first round's "
+                             "add-on; pi+st-spec: the paper's as docs/CONTROLLER-SPEC.md "
+                             "specifies it")
+    parser.add_argument("--duration", type=positive_float,
+                        help="seconds (default: the scenario's, 20)")
+    parser.add_argument("--dt", type=positive_float, default=1e-3, help="step (0.001 s)")
+    parser.add_argument("--out", type=Path, help="write run.csv and run.rrd here")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_addon_arguments(parser)
+    add_ambient_arguments(parser)
+    add_plant_model_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from bridge.wire import LAYOUT_TWO_AREA
+    from controller.addon import load_model, save_model
+    from controller.profiles import addon_overrides
+    from emulator.scenarios import load_scenario, with_ambient
+    from tools.drivers.batch import make_plant, simulate, write_outputs
+
+    scenario = load_scenario(args.scenario)
+    if args.ambient or args.ambient_seed is not None:
+        scenario = with_ambient(scenario, args.ambient_seed)
+    overrides = (addon_overrides(LAYOUT_TWO_AREA, args.controller, probe=args.probe)
+                 if args.controller in ADDON_VARIANTS else None)
+    plant = make_plant(scenario, args.controller, args.dt, args.loads, args.saturation)
+    result = simulate(scenario, args.controller, dt=args.dt, duration=args.duration,
+                      plant=plant, st_params=overrides,
+                      addon_model=None if args.model_in is None else load_model(args.model_in))
+    paths = write_outputs(result, writable_dir(args.out)) if args.out else {}
+    if args.model_out:
+        if result.model is None:
+            raise ValueError(f"no self-tuning model in service at the end of the run to write "
+                             f"to {args.model_out} (controller {args.controller})")
+        paths["model"] = save_model(result.model, args.model_out, scenario=scenario.name,
+                                    made_by="upfc-hil simulate --model-out")
+    summary = {**result.summary, "outputs": {k: str(v) for k, v in paths.items()}}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0 if result.summary["completed"] else 1
+    print(f"{scenario.name} with {args.controller}: {summary['steps']} steps of "
+          f"{args.dt * 1e3:g} ms in {summary['wall_s']:.3f} s "
+          f"({summary['real_time_factor']:.0f}x real time)")
+    for key in (k for k in _SHOWN if k in summary):
+        value = summary[key]
+        print(f"  {key:<26} {value:.4g}" if isinstance(value, float) else f"  {key:<26} {value}")
+    if paths:
+        print("wrote " + ", ".join(str(p) for p in paths.values()))
+    return 0 if result.summary["completed"] else 1

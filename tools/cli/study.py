@@ -1,0 +1,193 @@
+"""``upfc-hil study``: the studies over batch runs, one subcommand each."""
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+from emulator.scenarios import TABLE_I
+from tools.cli.arguments import json_object, positive_float, positive_int, writable_dir
+
+HELP = "the paper's studies over batch runs"
+
+
+def _add_table2(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=Path("runs/table2"), help="output folder")
+    parser.add_argument("--runs", default=",".join(TABLE_I),
+                        help=f"comma-separated runs (default: {','.join(TABLE_I)})")
+    parser.add_argument("--duration", type=positive_float, default=20.0, help="seconds (20)")
+    parser.add_argument("--dt", type=positive_float, default=1e-3, help="plant step (0.001 s)")
+    parser.add_argument("--tuned-gains", type=Path, metavar="FILE",
+                        help="tune-pi.json: adds a pi-tuned column")
+    parser.add_argument("--st-params", type=json_object, metavar="JSON",
+                        help="self-tuning controller overrides, e.g. '{\"alpha_min\": 0.8}'")
+    parser.add_argument("--workers", type=positive_int, help="worker processes (default: cores)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _run_table2(args: argparse.Namespace) -> int:
+    from tools.studies.table2 import table2
+    from tools.studies.tune_pi import load_tuned_gains
+
+    tuned = load_tuned_gains(args.tuned_gains) if args.tuned_gains else None
+    out = writable_dir(args.out)
+    result = table2(out, scenarios=args.runs.split(","), duration_s=args.duration, dt=args.dt,
+                    tuned_gains=tuned, st_params=args.st_params, workers=args.workers,
+                    progress=not args.quiet)
+    print((out / "table2.md").read_text(), end="")
+    print(f"wrote {out / 'table2.md'}, table2.csv, table2.json, "
+          f"{len(result['figures'])} figures in {out / 'figures'}, runs in {out / 'runs'} "
+          f"({result['meta']['wall_s']:.0f} s)")
+    return 0
+
+
+def _add_tune_pi(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--condition", default="II", help="I, II, III or IV (II)")
+    parser.add_argument("--gains", default="kp_p,ki_p,kp_q,ki_q",
+                        help="which series PI gains to tune (default: all four)")
+    parser.add_argument("--duration", type=positive_float, default=15.0,
+                        help="seconds per run")
+    parser.add_argument("--dt", type=positive_float, default=1e-3)
+    parser.add_argument("--max-evals", type=positive_int, default=80,
+                        help="objective evaluations (each one batch run per disturbance)")
+    parser.add_argument("--out", type=Path, default=Path("runs/tune-pi"), help="output folder")
+    parser.add_argument("--quiet", action="store_true", help="no line per evaluation")
+
+
+def _run_tune_pi(args: argparse.Namespace) -> int:
+    from tools.studies.tune_pi import tune_pi
+
+    out = writable_dir(args.out)
+
+    def progress(n: int, value: float, gains: dict) -> None:
+        if not args.quiet:
+            print(f"  evaluation {n:3d}: objective {value:.5f}  "
+                  + "  ".join(f"{k}={v:.4g}" for k, v in gains.items()), flush=True)
+
+    result = tune_pi(args.condition, args.gains.split(","), args.duration, args.dt,
+                     args.max_evals, progress)
+    path = out / "tune-pi.json"
+    path.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps({k: result[k] for k in ("initial_gains", "initial_objective",
+                                              "tuned_gains", "tuned_objective", "evaluations",
+                                              "wall_s")}, indent=2))
+    print(f"wrote {path} (use: upfc-hil study table2 --tuned-gains {path})")
+    return 0
+
+
+def _add_delay(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="I-A")
+    parser.add_argument("--path", choices=("control", "measurement"), default="control",
+                        help="which path the delay is added to (control)")
+    parser.add_argument("--max", type=float, default=0.3, help="largest added delay, s (0.3)")
+    parser.add_argument("--step", type=positive_float, default=0.02,
+                        help="delay step, s (0.02)")
+    parser.add_argument("--duration", type=positive_float, default=20.0)
+    parser.add_argument("--workers", type=positive_int)
+    parser.add_argument("--out", type=Path, default=Path("runs/delay"))
+    parser.add_argument("--quiet", action="store_true")
+
+
+def _run_delay(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from tools.studies.delay import delay_margin
+
+    out = writable_dir(args.out)
+    delays = np.arange(0.0, args.max + 1e-9, args.step)
+    result = delay_margin(out, args.scenario, delays, args.duration, args.workers,
+                          progress=not args.quiet, path=args.path)
+    print((out / "delay-margin.md").read_text())
+    print(f"wrote {out / 'delay-margin.md'}, delay-margin.json, delay-margin.png")
+    return 0 if result["margin_s"] is not None else 1
+
+
+def _add_commission(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--addon", choices=("pi+st", "pi+st-fixed"), default="pi+st",
+                        help="whose model (pi+st: controller/data/two_area_addon_model.json; "
+                             "pi+st-fixed: controller/data/two_area_model.json)")
+    parser.add_argument("--condition", default="II", help="I, II, III or IV (II)")
+    parser.add_argument("--amplitude", type=positive_float,
+                        help="PRBS amplitude on delta m_se (pi+st: its own, 0.055; "
+                             "fixed: 0.05)")
+    parser.add_argument("--duration", type=positive_float,
+                        help="probing seconds (pi+st: its own, 40; fixed: 18.5)")
+    parser.add_argument("--seed", type=int, default=1,
+                        help="PRBS seed (fixed) or ambient seed (pi+st)")
+    parser.add_argument("--out", type=Path,
+                        help="the model JSON (default: runs/commission/...)")
+
+
+def _run_commission(args: argparse.Namespace) -> int:
+    from controller.addon import save_model
+    from tools.studies.commission import Probe, commission, commission_addon, write_model
+
+    if args.addon == "pi+st":
+        model = commission_addon(args.condition, args.seed, args.amplitude, args.duration)
+        path = save_model(model, args.out or Path("runs/commission/two_area_addon_model.json"))
+        print(json.dumps({k: model[k] for k in ("theta", "mode", "validity",
+                                                 "commissioned_at_s")}, indent=2))
+    else:
+        probe = Probe(condition=args.condition, seed=args.seed,
+                      **{k: v for k, v in (("amplitude", args.amplitude),
+                                           ("duration_s", args.duration)) if v is not None})
+        model = commission(probe)
+        path = write_model(model, args.out or Path("runs/commission/two_area_model.json"))
+        print(json.dumps({k: model[k] for k in ("theta", "fit_residual_rms", "signal_rms",
+                                                 "modes")}, indent=2))
+    print(f"wrote {path}")
+    return 0
+
+
+def _add_adaptive(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=Path("runs/adaptive"), help="output folder")
+    parser.add_argument("--quick", action="store_true",
+                        help="the bench's reduced study (2 conditions, A, 2 quiet times, "
+                             "1 seed)")
+    parser.add_argument("--seeds", type=positive_int, help="ambient seeds 1..N (default 3)")
+    parser.add_argument("--workers", type=positive_int, help="worker processes (default: cores)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _run_adaptive(args: argparse.Namespace) -> int:
+    from tools.studies.adaptive import AdaptiveStudy, reduced, run_study
+
+    study = reduced() if args.quick else AdaptiveStudy()
+    if args.seeds:
+        study = dataclasses.replace(study, seeds=tuple(range(1, args.seeds + 1)))
+    out = writable_dir(args.out)
+    result = run_study(out, study, workers=args.workers, progress=not args.quiet)
+    print((out / "adaptive.md").read_text(), end="")
+    print(f"wrote {out / 'adaptive.md'}, adaptive.json, adaptive.csv and "
+          f"{len(result['figures'])} figures in {out / 'figures'} "
+          f"({result['meta']['wall_s'] / 60:.1f} min)")
+    return 0
+
+
+STUDIES = (
+    ("table2", "Table II: inter-area damping, none / pi / pi+st, every Table I run, in "
+     "parallel", _add_table2, _run_table2),
+    ("tune-pi", "Nelder-Mead over the series PI gains at one condition (the paper's simplex, "
+     "ref. [19])", _add_tune_pi, _run_tune_pi),
+    ("delay", "the add-on's delay margin: damping against an added control delay",
+     _add_delay, _run_delay),
+    ("commission", "commission an add-on at one condition: the self-tuning one commissions "
+     "itself (its probe, ambient on); the fixed one is probed open loop and fitted offline",
+     _add_commission, _run_commission),
+    ("adaptive", "the self-tuning add-on over the P78 x tie grid, disturbances A, E, G after "
+     "quiet times, line-out cases, ambient on, against pi, pi+st-fixed, a warm start and an "
+     "oracle", _add_adaptive, _run_adaptive),
+)
+"""(name, help, add_arguments, run) of each study: a new study is one entry."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    studies = parser.add_subparsers(dest="study", required=True)
+    for name, text, add, run_study in STUDIES:
+        sub = studies.add_parser(name, help=text)
+        add(sub)
+        sub.set_defaults(study_run=run_study)
+
+
+def run(args: argparse.Namespace) -> int:
+    return args.study_run(args)

@@ -1,0 +1,145 @@
+"""Batch runs of the studies: one picklable run description, its Table II row (the
+inter-area mode of P78 by the matrix pencil over a window after the disturbance), and a
+process pool across the cores."""
+
+import csv
+import os
+from collections.abc import Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, fields
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from controller.profiles import warm_model
+from emulator.scenarios import Scenario, load_scenario
+from emulator.two_area import UpfcModel
+from tools.analysis.ringdown import RingdownError, analyse, dominant_mode
+from tools.drivers.batch import SimulationResult, make_plant, simulate, write_outputs
+
+INTER_AREA_BAND_HZ = (0.2, 0.8)
+"""Where the inter-area mode lies in every condition (paper: 0.43-0.58 Hz; ours 0.43-0.48)."""
+WINDOW_DELAY_S = 0.5
+"""The analysis window opens this long after the last event ends (fault cleared)."""
+
+
+DEFAULT_DURATION_S = 20.0
+ORDER_MARGIN = 0.001
+"""A setting beats another only by more than 0.1 percentage point of damping: closer than that
+is within what the window and model order move the estimate."""
+
+
+@dataclass(frozen=True)
+class StudyRun:
+    """One batch run of a study, picklable for a worker process."""
+
+    scenario: str
+    setting: str
+    """none, pi or an add-on variant (bridge.wire.ADDON_VARIANTS)."""
+    label: str
+    """The study column it fills (the setting, or ``pi-tuned``)."""
+    duration_s: float = DEFAULT_DURATION_S
+    dt: float = 1e-3
+    gains: tuple[tuple[str, float], ...] = ()
+    """UpfcModel overrides as (name, value) pairs."""
+    st_params: tuple[tuple[str, object], ...] = ()
+    """SelfTuningController overrides as (name, value) pairs."""
+    out: str | None = None
+    """Folder for run.csv, run.rrd, run.json; None writes nothing."""
+    delay_s: float = 0.0
+    """Added transport delay of the add-on's controls (bridge.delay)."""
+    meas_delay_s: float = 0.0
+    """... and of the measurements on their way to it."""
+    warm: bool = False
+    """pi+st starts warm from its packaged condition-II commissioning (``warm_model``)."""
+
+
+def analysis_window(scenario: Scenario, last_sample_s: float) -> tuple[float, float]:
+    """From WINDOW_DELAY_S after the last disturbance is over (a line out for good counts
+    from its start) to the run's last sample."""
+    return scenario.disturbance_end_s(last_sample_s) + WINDOW_DELAY_S, last_sample_s
+
+
+def upfc_model(gains: Iterable[tuple[str, float]] = ()) -> UpfcModel:
+    """The default UPFC with some PI gains replaced (names checked)."""
+    overrides = dict(gains)
+    known = {f.name for f in fields(UpfcModel)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ValueError(f"unknown UPFC parameters {unknown}; known: {sorted(known)}")
+    return UpfcModel(**overrides)
+
+
+def study_row(run: StudyRun) -> dict:
+    """Simulate one study run (writing its folder when asked) and estimate its mode; runs in
+    a worker process, so only the row travels back."""
+    scenario = load_scenario(run.scenario)
+    plant = make_plant(scenario, run.setting, run.dt, upfc=upfc_model(run.gains))
+    result = simulate(scenario, run.setting, dt=run.dt, duration=run.duration_s, plant=plant,
+                      st_params=dict(run.st_params), delay_s=run.delay_s,
+                      meas_delay_s=run.meas_delay_s,
+                      addon_model=warm_model() if run.warm else None)
+    if run.out is not None:
+        write_outputs(result, Path(run.out))
+    return inter_area_row(run, scenario, result)
+
+
+def inter_area_row(run: StudyRun, scenario: Scenario, result: SimulationResult) -> dict:
+    """The Table II row of one run: the dominant mode of P78 in the inter-area band."""
+    condition, _, disturbance = run.scenario.partition("-")
+    t = result.column("t")
+    start, end = analysis_window(scenario, float(t[-1]))
+    p78 = result.column("p78_mw")
+    window = (t >= start) & (t <= end)
+    row = {"condition": condition, "disturbance": disturbance, "setting": run.label,
+           "freq_hz": None, "damping_ratio": None, "amplitude_mw": None, "snr_db": None,
+           "window_s": [start, end],
+           "p78_rms_mw": float(np.sqrt(np.mean((p78[window] - p78[-1]) ** 2))),
+           "completed": bool(result.summary["completed"]), "wall_s": result.wall_s,
+           "note": "", "alpha_range": result.summary.get("alpha_range"),
+           "law_mode": result.summary.get("addon_mode"),
+           "identified_mode": result.summary.get("addon_identified_mode",
+                                                 result.summary.get("addon_mode"))}
+    if not row["completed"]:
+        row["note"] = "the run lost synchronism before its end"
+        return row
+    try:
+        fit = analyse(t, p78, start=start, end=end)
+        mode = dominant_mode(fit, *INTER_AREA_BAND_HZ)
+    except RingdownError as exc:
+        row["note"] = str(exc)
+        return row
+    row.update(freq_hz=mode.freq_hz, damping_ratio=mode.damping_ratio,
+               amplitude_mw=mode.amplitude, snr_db=fit.snr_db)
+    return row
+
+
+def run_all(runs: Sequence[StudyRun], workers: int | None = None,
+            progress: bool = True) -> list[dict]:
+    """Rows of ``runs`` in order, computed in worker processes across the cores."""
+    workers = max(1, min(workers or os.cpu_count() or 1, len(runs)))
+    rows: dict[int, dict] = {}
+    from rich.progress import Progress
+
+    with Progress(disable=not progress, transient=False) as bar, ProcessPoolExecutor(
+            max_workers=workers, mp_context=get_context("spawn")) as pool:
+        task = bar.add_task(f"{len(runs)} batch runs on {workers} workers", total=len(runs))
+        futures = {pool.submit(study_row, run): k for k, run in enumerate(runs)}
+        for future in as_completed(futures):
+            rows[futures[future]] = future.result()
+            bar.advance(task)
+    return [rows[k] for k in range(len(runs))]  # each future gave a row or raised
+
+
+def write_csv(rows: list[dict], path: Path) -> None:
+    keys = ["condition", "disturbance", "setting", "freq_hz", "damping_ratio", "amplitude_mw",
+            "snr_db", "p78_rms_mw", "completed", "wall_s", "note"]
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def yes_no(ok: bool) -> str:
+    return "yes" if ok else "no"
