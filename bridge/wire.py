@@ -21,6 +21,7 @@ finiteness, magnitude and sequence order, and counts every rejection by its reas
 
 import math
 import struct
+import threading
 from dataclasses import dataclass, field
 
 MAGIC = b"UPFC"
@@ -191,7 +192,12 @@ def parse(data: bytes, expected_kind: int) -> Frame:
 
 @dataclass
 class FrameDecoder:
-    """Decodes one stream of frames, keeps them in sequence order, counts every rejection."""
+    """Decodes one stream of frames, keeps them in sequence order, counts every rejection.
+
+    A session with two links (a peer's own and a router's) runs its callbacks on two Zenoh
+    threads at once: decoding is one critical section, or two copies of one frame could both
+    pass the sequence check while one of them is in the caller's ``check`` (seen: a replayed
+    genuine control accepted beside the original, 49 999 of 50 000 hostile frames rejected)."""
 
     expected_kind: int
     rejected: dict[str, int] = field(default_factory=lambda: dict.fromkeys(REJECT_REASONS, 0))
@@ -199,6 +205,7 @@ class FrameDecoder:
     gaps: int = 0
     """Frames skipped between accepted ones (lost or never sent)."""
     last_seq: int = -1
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
     def decode(self, data: bytes, check=None) -> Frame | None:
         """The frame, or None when it was rejected (and counted).
@@ -206,31 +213,35 @@ class FrameDecoder:
         ``check(frame)`` may return a rejection reason of the caller's (such as a control
         answering a measurement never sent); a frame it rejects does not advance the
         sequence, so a foreign frame cannot shut out the genuine stream."""
-        try:
-            frame = parse(data, self.expected_kind)
-        except FrameRejectedError as exc:
-            self.rejected[exc.reason] += 1
-            return None
-        except struct.error:
-            self.rejected["size"] += 1
-            return None
-        if frame.seq <= self.last_seq:
-            self.rejected["duplicate" if frame.seq == self.last_seq else "out_of_order"] += 1
-            return None
-        reason = None if check is None else check(frame)
-        if reason is not None:
-            self.rejected[reason] += 1
-            return None
-        if self.last_seq >= 0:
-            self.gaps += frame.seq - self.last_seq - 1
-        self.last_seq = frame.seq
-        self.accepted += 1
-        return frame
+        with self._lock:
+            try:
+                frame = parse(data, self.expected_kind)
+            except FrameRejectedError as exc:
+                self.rejected[exc.reason] += 1
+                return None
+            except struct.error:
+                self.rejected["size"] += 1
+                return None
+            if frame.seq <= self.last_seq:
+                self.rejected["duplicate" if frame.seq == self.last_seq else "out_of_order"] += 1
+                return None
+            reason = None if check is None else check(frame)
+            if reason is not None:
+                self.rejected[reason] += 1
+                return None
+            if self.last_seq >= 0:
+                self.gaps += frame.seq - self.last_seq - 1
+            self.last_seq = frame.seq
+            self.accepted += 1
+            return frame
 
     def restart(self) -> None:
         """The peer restarted: accept its sequence from 0 again."""
-        self.last_seq = -1
+        with self._lock:
+            self.last_seq = -1
 
     def counters(self) -> dict:
-        return {"accepted": self.accepted, "gaps": self.gaps, "rejected": dict(self.rejected),
-                "rejected_total": sum(self.rejected.values())}
+        with self._lock:
+            rejected = dict(self.rejected)
+            return {"accepted": self.accepted, "gaps": self.gaps, "rejected": rejected,
+                    "rejected_total": sum(rejected.values())}

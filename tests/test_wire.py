@@ -2,6 +2,8 @@
 
 import math
 import struct
+import sys
+import threading
 
 import pytest
 from hypothesis import given, settings
@@ -103,3 +105,36 @@ def test_too_many_values_refused_at_encoding():
         encode_meas(0, 0.0, 0, [0.0] * 65, 1)
     with pytest.raises(struct.error):
         encode_ctrl(-1, 0.0, 0, 0, 0.0, 0.0, 0)
+
+
+def test_two_threads_decoding_one_stream_count_every_frame_and_accept_each_seq_once():
+    """Zenoh runs a session's callbacks on one thread per link: with a peer's link and a
+    router's, one stream is decoded on two threads at once. A frame that arrives on both links
+    is accepted once and every rejection is counted. The caller's check (a Python call between
+    the sequence check and its update, as the emulator's) and a tiny switch interval let the
+    threads interleave inside ``decode``."""
+    decoder = FrameDecoder(KIND_CTRL)
+    frames = [encode_ctrl(seq, 0.02 * seq, 0, seq, 0.1, 0.9, 1) for seq in range(2000)]
+    garbage = b"\x00" * 7
+    accepted = []
+
+    def feed() -> None:
+        for frame in frames:
+            decoder.decode(garbage)
+            if decoder.decode(frame, check=lambda _frame: None) is not None:
+                accepted.append(frame)
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        threads = [threading.Thread(target=feed) for _ in range(2)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join(timeout=60)
+    finally:
+        sys.setswitchinterval(interval)
+    counters = decoder.counters()
+    assert len(accepted) == counters["accepted"] == len(set(accepted)) == len(frames)
+    assert counters["rejected"]["size"] == 2 * len(frames)
+    assert counters["rejected_total"] == 2 * len(frames) + len(frames)
