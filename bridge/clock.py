@@ -69,7 +69,7 @@ def phase_shift_ns(send_ns: int, expected_ns: int, period_ns: int, tolerance_ns:
     return offset if tolerance_ns < offset < period_ns - tolerance_ns else 0
 
 
-def realtime_setup(priority: int | None, cpu: int | None, lock_memory: bool) -> list[str]:
+def realtime_setup(rt_priority: int | None, cpu: int | None, mlock: bool) -> list[str]:
     """Ask for SCHED_FIFO, CPU pinning and mlockall as requested.
 
     Lock memory before any peer waits on this process (it can still take a moment).
@@ -79,18 +79,18 @@ def realtime_setup(priority: int | None, cpu: int | None, lock_memory: bool) -> 
     with wake-up tails of several ms instead of tens of us).
     """
     warnings = []
-    if priority is not None:
+    if rt_priority is not None:
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
         except (PermissionError, OSError) as exc:
-            warnings.append(f"SCHED_FIFO {priority} refused ({exc}); running unprivileged")
+            warnings.append(f"SCHED_FIFO {rt_priority} refused ({exc}); running unprivileged")
         warnings += hold_wakeup_latency()
     if cpu is not None:
         try:
             os.sched_setaffinity(0, {cpu})
         except OSError as exc:
             warnings.append(f"pinning to CPU {cpu} refused ({exc})")
-    if lock_memory:
+    if mlock:
         try:
             import ctypes
 

@@ -13,9 +13,6 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
-if typing.TYPE_CHECKING:
-    from _typeshed import DataclassInstance
-
 Record = typing.Any
 """One element of a structured array, read by field name inside ``@njit`` kernels
 (``par.u_max``); numba ignores annotations. numpy types such an element as ``np.void``, which
@@ -68,14 +65,6 @@ def make_records(dtype: np.dtype, rows: Iterable[Mapping[str, object]]) -> np.nd
 def make_record(dtype: np.dtype, values: Mapping[str, object]) -> np.ndarray:
     """A length-1 array of ``dtype`` (a kernel takes ``array[0]`` or the array itself)."""
     return make_records(dtype, [values])
-
-
-def dataclass_record(instance: "DataclassInstance", exclude: Iterable[str] = ()) -> np.ndarray:
-    """The length-1 record of a dataclass instance, its dtype from ``record_dtype``."""
-    skip = set(exclude)
-    values = {f.name: getattr(instance, f.name) for f in dataclasses.fields(instance)
-              if f.name not in skip}
-    return make_record(record_dtype(type(instance), skip), values)
 
 
 def record_bytes(records: np.ndarray) -> np.ndarray:

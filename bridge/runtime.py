@@ -67,23 +67,27 @@ class NewestFrame:
         """Set by each frame; cleared by a waiter (``wait_until``)."""
         self.queue: queue.Queue[Frame] | None = queue.Queue() if keep_all else None
         self._check = check
+        self._lock = threading.Lock()
         # on Zenoh's own receive thread (not the default extra Python thread): one thread
         # hop less between the socket and the waiting loop
         self._subscriber = session.declare_subscriber(
             key, zenoh.handlers.Callback(self._on_sample, indirect=False))
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        frame = self.decoder.decode(sample.payload.to_bytes(), self._check)
-        if frame is None:
-            return
-        self.arrived_ns = time.monotonic_ns()
-        self.newest = frame
-        if frame.flags & FLAG_SAMPLE:
-            self.newest_sample = frame
-        if self.queue is not None:
-            self.queue.put(frame)
-        self.arrived.set()
-        self._fresh.set()
+        # one critical section from decoding to storing: with two links the callbacks run on
+        # two Zenoh threads, and an older frame stored after a newer one would be the newest
+        with self._lock:
+            frame = self.decoder.decode(sample.payload.to_bytes(), self._check)
+            if frame is None:
+                return
+            self.arrived_ns = time.monotonic_ns()
+            self.newest = frame
+            if frame.flags & FLAG_SAMPLE:
+                self.newest_sample = frame
+            if self.queue is not None:
+                self.queue.put(frame)
+            self.arrived.set()  # inside: a clear() in between cannot leave it set, newest None
+            self._fresh.set()
 
     def wait_until(self, done: Callable[[], bool], until_ns: int) -> bool:
         """Block, the GIL released, until ``done()`` (a test of the newest frames) holds
@@ -102,12 +106,13 @@ class NewestFrame:
 
     def clear(self) -> None:
         """Forget every frame so far (the peer restarted: none of them may be used)."""
-        self.newest = None
-        self.newest_sample = None
-        self.arrived.clear()
-        if self.queue is not None:
-            while not self.queue.empty():
-                self.queue.get_nowait()
+        with self._lock:
+            self.newest = None
+            self.newest_sample = None
+            self.arrived.clear()
+            if self.queue is not None:
+                while not self.queue.empty():
+                    self.queue.get_nowait()
 
     def undeclare(self) -> None:
         self._subscriber.undeclare()

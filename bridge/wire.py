@@ -94,9 +94,6 @@ class Keys:
     def alive(self, role: str) -> str:
         return f"{self.prefix}/alive/{role}"
 
-    @property
-    def alive_all(self) -> str:
-        return f"{self.prefix}/alive/*"
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ commissioned add-on starts warm.
 
 import json
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -443,6 +443,3 @@ def save_model(model: dict, path: str | Path, **provenance: object) -> Path:
     path.write_text(json.dumps({**model, **provenance}, indent=2) + "\n")
     return path
 
-
-def config_dict(config: AddonConfig) -> dict:
-    return asdict(config)

@@ -20,6 +20,7 @@ from controller.mode_model import (
     to_control_rate,
 )
 from controller.pole_shift import TIE_MAX, choose_alpha
+from controller.self_tuning import ERR_MS_WEIGHT
 
 # states: the control frame's status codes (bridge.wire.CONTROL_STATUS)
 REJECTED, WAITING, PROBING, ACTIVE, FROZEN, REIDENTIFYING = (
@@ -329,7 +330,7 @@ def _identify(par, st: AddonState, yf: float) -> None:
                 for i in range(2 * n):
                     st.P[i, i] += par.reidentify_p
             sc.settle_left = par.settle
-    sc.err_ms += 0.02 * (e2 - sc.err_ms)
+    sc.err_ms += ERR_MS_WEIGHT * (e2 - sc.err_ms)
     if sc.freeze_left > 0:
         sc.freeze_left -= 1
         sc.frozen_updates += 1

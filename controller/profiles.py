@@ -47,12 +47,14 @@ replaces the profile when merged over it): ARX(3, 3) from theta = 0, alpha optim
 
 @cache
 def commissioned_model() -> dict:
-    """The packaged commissioned model (made by ``upfc-hil study commission``)."""
+    """The packaged commissioned model (made by ``upfc-hil study commission --addon
+    pi+st-fixed``)."""
     model = json.loads(resources.files("controller").joinpath("data", MODEL_FILE).read_text())
     if model.get("conditioning") != ADDON_CONDITIONING:
         raise ValueError(f"controller/data/{MODEL_FILE} was fitted with "
                          f"{model.get('conditioning')}, the profile conditions with "
-                         f"{ADDON_CONDITIONING}: run upfc-hil study commission again")
+                         f"{ADDON_CONDITIONING}: run upfc-hil study commission --addon "
+                         "pi+st-fixed again")
     return model
 
 

@@ -1,4 +1,5 @@
-"""The two-area plant's equations and its RK4 step, as numba kernels over flat arrays.
+"""The two-area plant's equations and its RK4 step, as numba kernels over the state vector
+and parameter records (the dataclasses below, by name).
 
 Positive-sequence phasor model, per unit (machines on their own base, network on 100 MVA):
 

@@ -372,7 +372,7 @@ def run_bench(repeats: int = 5, jit: bool = True, hil_s: float = 0.0,
 
 
 TABLE2_TARGET_S = 300.0
-"""The whole ``upfc-hil study table2`` in batch on this 2-core machine (issue 5)."""
+"""The whole ``upfc-hil study table2`` in batch on this 2-core machine."""
 
 
 def study_bench() -> dict:
@@ -464,7 +464,7 @@ def addon_bench(repeats: int = 5) -> dict:
 
 
 ADAPTIVE_TARGET_S = 1800.0
-"""The whole ``upfc-hil study adaptive`` on this 2-core machine (issue 11)."""
+"""The whole ``upfc-hil study adaptive`` on this 2-core machine."""
 
 
 def adaptive_bench() -> dict:

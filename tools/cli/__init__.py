@@ -2,6 +2,7 @@
 
 Each command module holds ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``; its
 options are named as its flags. A new command is one module and one line in ``COMMANDS``.
+Most live here; ``report`` and ``view`` are their own tools' modules, which hold all three.
 """
 
 import argparse

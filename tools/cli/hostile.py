@@ -3,7 +3,7 @@
 import argparse
 import json
 
-from bridge.session import add_session_arguments
+from bridge.session import DEFAULT_PORT, add_session_arguments
 from tools.cli.arguments import positive_float, positive_int
 
 HELP = "publish malformed and hostile frames on a running session's keys (a robustness test)"
@@ -13,7 +13,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--prefix", default="upfc-hil/default", help="the run's prefix")
     parser.add_argument("--frames", type=positive_int, default=100_000)
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--port", type=int, default=7447,
+    parser.add_argument("--port", type=int, default=DEFAULT_PORT,
                         help="loopback port when no --listen/--connect is given")
     parser.add_argument("--wait-peer", type=positive_float, default=30.0,
                         help="seconds to wait for the run's first frames")

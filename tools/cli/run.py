@@ -20,9 +20,8 @@ from tools.cli.arguments import (
 )
 
 HELP = "emulator and controller as two supervised processes"
-_SET_BY_RUN = ("scenario", "duration", "out", "mode", "prefix", "run_id", "port", "listen",
-               "connect", "controller", "addon", "cpu", "viewer", "secure")
-"""Flags ``tools.drivers.pair`` or this command sets for each child itself."""
+_SET_BY_RUN = ("scenario", "duration", "out", "mode", "controller", "viewer", "secure")
+"""Flags of ``run`` that ``tools.drivers.pair`` or ``child_flags`` give each child itself."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

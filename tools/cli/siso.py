@@ -56,9 +56,9 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(brief, indent=2))
         print(f"wrote {out / 'siso-sweep.json'}")
         return 0 if result["stable"] == len(result["seeds"]) else 1
-    result_run = run_siso(SisoCase(seed=args.seed, **fields))
-    paths = write_outputs(result_run, out)
+    siso_run = run_siso(SisoCase(seed=args.seed, **fields))
+    paths = write_outputs(siso_run, out)
     print(f"SISO test plant (21), {args.duration:g} s at Ts = 20 ms, alpha_min = {args.alpha_min}")
-    _print_summary(result_run.summary)
+    _print_summary(siso_run.summary)
     print("wrote " + ", ".join(str(p) for p in paths.values()))
-    return 0 if result_run.summary["stable"] else 1
+    return 0 if siso_run.summary["stable"] else 1

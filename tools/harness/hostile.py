@@ -7,7 +7,7 @@ values, replays and re-numbered copies of the genuine frames it overhears, and c
 answering measurements never sent. Each must be rejected by the receiving process and counted
 by reason, leaving the run exactly as it would have been without them (tests/test_reliability).
 What it cannot forge is a well-formed frame with a fresh sequence number: telling that from the
-genuine peer's is authentication's job (issue 6, item 6), not the decoder's.
+genuine peer's is authentication's job (``bridge.security``), not the decoder's.
 """
 
 import struct

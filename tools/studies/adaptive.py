@@ -56,7 +56,7 @@ is one where pi itself is small-signal unstable."""
 
 @dataclass(frozen=True)
 class AdaptiveStudy:
-    """What the study runs (the defaults: the issue's full study)."""
+    """What the study runs (the defaults: the full study)."""
 
     p78_mw: tuple[float, ...] = (150.0, 210.0, 300.0, 400.0)
     tie_km: tuple[float, ...] = (250.0, 400.0, 600.0, 800.0)
@@ -390,7 +390,7 @@ def case_table(rows: list[dict], study: AdaptiveStudy) -> list[dict]:
 
 
 def assess(rows: list[dict], study: AdaptiveStudy) -> dict:
-    """The issue's targets over the cases that count, for pi+st from no model."""
+    """The study's targets over the cases that count, for pi+st from no model."""
     table = case_table(rows, study)
     cases = [c for c in table if c["counts"] and "pi+st" in c]
 

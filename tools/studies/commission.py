@@ -15,8 +15,8 @@ open loop with a small PRBS on the add-on input, an ARX model of the conditioned
 fitted by least squares, and the controller starts from it, adapting slowly from there.
 
 ``commission`` runs that test on the batch plant and writes the model as JSON; the packaged
-``controller/data/two_area_model.json`` was made by ``upfc-hil study commission`` with the
-defaults below, and a test checks that it reproduces.
+``controller/data/two_area_model.json`` was made by ``upfc-hil study commission --addon
+pi+st-fixed`` with the defaults below, and a test checks that it reproduces.
 """
 
 import json

@@ -61,7 +61,7 @@ def delay_margin(out: Path, scenario: str = "I-A",
         lines.append(f"| {1e3 * row['delay_s']:g} | {_percent(row['damping_ratio'])} | "
                      f"{yes_no(row['damps_better'])} | {row['p78_rms_mw']:.2f} | "
                      f"{yes_no(row['rms_not_worse'])} |")
-    lines += ["", f"**Delay margin (damping ratio, the issue's measure): "
+    lines += ["", f"**Delay margin (damping ratio, the measure that counts): "
                   f"{_margin_text(margin, delays[-1])}**; by the P78 oscillation RMS: "
                   f"{_margin_text(margin_rms, delays[-1])} (each: the largest delay up to which "
                   "every delay tried holds)", ""]

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from bridge.entities import SISO_STUDY, legends
 from bridge.recording import save_columns
 from bridge.wire import LAYOUT_SISO, SAMPLE_TIME_S
 from controller import SelfTuningController
@@ -126,7 +127,7 @@ def _param_error_at(run: SisoRun, seconds: float) -> float | None:
 
 
 def summarise(run: SisoRun, stable: bool, counters: dict) -> dict:
-    """The figures the issue asks for, plus what a reviewer needs to judge them."""
+    """The figures the SISO test is judged by, plus what a reviewer needs to judge them."""
     case = run.case
     done = np.isfinite(run.u)
     tail = done & (run.t >= case.duration - 30.0) if case.duration > 30.0 else done
@@ -235,7 +236,7 @@ def pole_snapshots(run: SisoRun, samples: Iterable[int]) -> list[PoleSnapshot]:
 
 
 def sweep(seeds: range, **case_fields: Any) -> dict:
-    """Run one case over several seeds; the aggregate the issue's acceptance bar is about."""
+    """Run one case over several seeds; the aggregate the test is judged by."""
     summaries = [run_siso(SisoCase(seed=s, **case_fields)).summary for s in seeds]
     err10 = [s["param_error_10s"] for s in summaries]
     finite_err = [e for e in err10 if e is not None]
@@ -334,15 +335,12 @@ def write_recording(run: SisoRun, path: Path) -> None:
     done = np.isfinite(run.u)
     save_columns(path, f"siso-seed{run.case.seed}", run.t[done], {
         "plant/output": np.column_stack([run.y[done], run.y_ref[done]]),
-        "plant/m_se": run.u[done],
+        # as the emulator records the SISO plant: its one input in both of the view's lines
+        "plant/m_se": np.column_stack([run.u[done], run.u[done]]),
         "controller/alpha": np.column_stack([run.alpha[done], run.alpha_lo[done],
                                              run.alpha_hi[done]]),
         "controller/theta": run.theta[done],
-    }, names={
-        "plant/output": ["y", "y_ref"],
-        "controller/alpha": ["alpha", "feasible low", "feasible high"],
-        "controller/theta": list(THETA_NAMES),
-    })
+    }, names={**legends(SISO_STUDY, siso=True), "controller/theta": list(THETA_NAMES)})
 
 
 def write_outputs(run: SisoRun, out: Path,
