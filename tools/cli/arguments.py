@@ -134,15 +134,13 @@ def forward(args: argparse.Namespace, child: argparse.ArgumentParser,
         value = getattr(args, action.dest)
         if value is None or value == action.default:
             continue
-        flag = action.option_strings[-1] if action.option_strings[-1].startswith("--") \
-            else action.option_strings[0]
-        if isinstance(action, argparse._StoreConstAction):  # store_true / store_false
+        flag = next((s for s in action.option_strings if s.startswith("--")),
+                    action.option_strings[0])
+        if action.nargs == 0:  # store_true / store_false: the flag alone
             argv.append(flag)
-        elif isinstance(action, argparse._AppendAction):
-            for item in value:
+        else:  # a repeatable flag once per value
+            for item in value if isinstance(value, list) else [value]:
                 argv += [flag, str(item)]
-        else:
-            argv += [flag, str(value)]
     return argv
 
 
