@@ -20,8 +20,10 @@ import zenoh
 
 from bridge.clock import prepare_loop, realtime_setup
 from bridge.entities import legends
+from bridge.floor import last_floor
 from bridge.session import SessionOptions, open_session
-from bridge.stats import MissCounter, OutputError, Timings, format_table, write_json
+from bridge.stats import MissCounter, OutputError, Timings, write_json
+from bridge.summary import print_summary, supervised, verdict
 from bridge.telemetry import Telemetry
 from bridge.wire import FLAG_SAMPLE, Frame, FrameDecoder, Keys
 
@@ -66,6 +68,11 @@ class NewestFrame:
         self._fresh = threading.Event()
         """Set by each frame; cleared by a waiter (``wait_until``)."""
         self.queue: queue.Queue[Frame] | None = queue.Queue() if keep_all else None
+        self.superseded = 0
+        """Frames replaced by a newer one before the loop took them (``take``; not counted
+        with ``keep_all``, where every frame is queued)."""
+        self._taken = True
+        """The newest frame was taken (or there is none)."""
         self._check = check
         self._lock = threading.Lock()
         # on Zenoh's own receive thread (not the default extra Python thread): one thread
@@ -81,13 +88,29 @@ class NewestFrame:
             if frame is None:
                 return
             self.arrived_ns = time.monotonic_ns()
+            if self.queue is None and not self._taken:
+                self.superseded += 1
             self.newest = frame
+            self._taken = False
             if frame.flags & FLAG_SAMPLE:
                 self.newest_sample = frame
             if self.queue is not None:
                 self.queue.put(frame)
             self.arrived.set()  # inside: a clear() in between cannot leave it set, newest None
             self._fresh.set()
+
+    def take(self) -> Frame | None:
+        """The newest frame if the loop has not taken it yet (a fresh one), else None."""
+        with self._lock:
+            if self._taken:
+                return None
+            self._taken = True
+            return self.newest
+
+    @property
+    def untaken(self) -> bool:
+        """A frame is waiting to be taken (at the end: it arrived after the last step)."""
+        return self.queue is None and not self._taken
 
     def wait_until(self, done: Callable[[], bool], until_ns: int) -> bool:
         """Block, the GIL released, until ``done()`` (a test of the newest frames) holds
@@ -109,6 +132,7 @@ class NewestFrame:
         with self._lock:
             self.newest = None
             self.newest_sample = None
+            self._taken = True
             self.arrived.clear()
             if self.queue is not None:
                 while not self.queue.empty():
@@ -244,7 +268,8 @@ class Watchdog:
 
     def __init__(self, periods: int, ts: float) -> None:
         self.periods = periods
-        self._timeout_ns = periods * ts * 1e9
+        self.timeout_s = periods * ts
+        self._timeout_ns = self.timeout_s * 1e9
         self._fed_ns: int | None = None
         self.tripped = False
         self.trips = 0
@@ -389,11 +414,14 @@ class PacedProcess(ABC, Generic[OptionsT]):
         default)."""
 
     def finish(self) -> None:
-        """Stats, results and recording: always, whatever stopped the run."""
+        """Stats, results and recording: always, whatever stopped the run; then the summary,
+        unless a supervisor prints the one of both processes (``bridge.summary``)."""
         summary = self.summary()
         try:
             write_json(self.stats_path, summary)
             self._write_results()
         finally:
             self.telemetry.close()
-        print(format_table({self.role: summary}), flush=True)
+        if not supervised():
+            stats = {self.role: summary}
+            print_summary(stats, verdict(stats, last_floor()))

@@ -197,6 +197,71 @@ def write_credentials(path: Path | str, roles: tuple[str, ...] = ROLES) -> Path:
     return path
 
 
+RUN_CREDENTIALS_GLOB = "run-*.credentials"
+
+
+def private_runtime_dir() -> Path:
+    """A folder only this user may enter, for per-run secrets: ``$XDG_RUNTIME_DIR/upfc-hil``,
+    else ``<tmp>/upfc-hil-<uid>``. Refused when it is a link, someone else's, or open to
+    others (another user could have made it first in a shared /tmp)."""
+    runtime = os.environ.get("XDG_RUNTIME_DIR")
+    folder = (Path(runtime) / "upfc-hil" if runtime
+              else Path(tempfile.gettempdir()) / f"upfc-hil-{os.getuid()}")
+    try:
+        folder.mkdir(mode=0o700, exist_ok=True)
+        st = folder.lstat()
+    except OSError as exc:
+        raise SecurityError(f"cannot make the private folder {folder}: {exc.strerror}") from None
+    if (not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid()
+            or stat.S_IMODE(st.st_mode) & 0o077):
+        raise SecurityError(f"{folder} is not a private folder of this user (a link, another "
+                            f"user's, or open to others): remove it or set XDG_RUNTIME_DIR")
+    return folder
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # somebody else's process
+    return True
+
+
+def remove_stale_credentials(folder: Path) -> list[Path]:
+    """Remove the per-run credentials whose run is gone (a supervisor that crashed or was
+    killed cannot remove its own); returns what was removed. The file names carry the
+    supervisor's PID."""
+    removed = []
+    for path in folder.glob(RUN_CREDENTIALS_GLOB):
+        try:
+            pid = int(path.name.split("-")[1])
+        except (IndexError, ValueError):
+            continue
+        if not _process_alive(pid):
+            path.unlink(missing_ok=True)
+            removed.append(path)
+    return removed
+
+
+@contextmanager
+def ephemeral_credentials(roles: tuple[str, ...] = ("emulator", "controller")) -> Iterator[Path]:
+    """Random passwords for one run's processes, in a private file (0600, in
+    ``private_runtime_dir``) named for this process, removed when the run ends; the stale
+    files of runs that crashed are removed first. Anyone else on the host, not knowing the
+    passwords, cannot link to the run (a process of the same user could read the file, as
+    it could read the processes' memory)."""
+    folder = private_runtime_dir()
+    remove_stale_credentials(folder)
+    path = write_credentials(folder / f"run-{os.getpid()}-{secrets.token_hex(6)}.credentials",
+                             roles)
+    try:
+        yield path
+    finally:
+        path.unlink(missing_ok=True)
+
+
 # ---------------------------------------------------------------------------------------
 # certificates
 
@@ -466,9 +531,17 @@ class Security:
 # command line
 
 
-def add_security_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--secure``, ``--credentials FILE`` and ``--tls-dir DIR`` (either implies --secure)."""
-    group = parser.add_argument_group("security (authenticated actuation)")
+def add_security_arguments(parser: argparse.ArgumentParser,
+                           run_makes_credentials: bool = False) -> None:
+    """``--secure``, ``--credentials FILE`` and ``--tls-dir DIR`` (either implies --secure);
+    the group's description says what happens without them."""
+    description = (
+        "by default the run makes its own credentials for its two processes (random, "
+        "removed at its end) and nobody else can link to it; --credentials gives yours"
+        if run_makes_credentials else
+        "without --secure or --credentials this process is unauthenticated: anyone on this "
+        "host can then actuate the plant (upfc-hil run authenticates by default)")
+    group = parser.add_argument_group("security (authenticated actuation)", description)
     group.add_argument("--secure", action="store_true",
                        help="authenticate with a password and enforce access control "
                             f"(passwords from --credentials, {ENV_CREDENTIALS} or "

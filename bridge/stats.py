@@ -95,33 +95,3 @@ def write_json(path: Path, content: dict) -> None:
         tmp.unlink(missing_ok=True)
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
 
-
-def format_table(stats: dict[str, dict]) -> str:
-    """Side-by-side table of the processes' headline figures."""
-    rows = []
-    names = list(stats)
-    rows.append(f"{'':34}" + "".join(f"{n:>18}" for n in names))
-
-    def row(label, getter):
-        cells = []
-        for n in names:
-            try:
-                value = getter(stats[n])
-            except (KeyError, TypeError):
-                value = "-"
-            cells.append(f"{value:>18.4g}" if isinstance(value, float) else f"{value!s:>18}")
-        rows.append(f"{label:34}" + "".join(cells))
-
-    row("cycles (steps / samples)", lambda s: s["deadline"]["cycles"])
-    row("deadline misses / overruns", lambda s: s["deadline"]["misses"])
-    row("miss rate", lambda s: s["deadline"]["miss_rate"])
-    row("longest miss run", lambda s: s["deadline"]["longest_miss_run"])
-    for key in ("wake_jitter", "compute", "loop_latency", "measurement_age", "control_age"):
-        for p in ("p50_us", "p99_us", "p99.9_us", "max_us"):
-            row(f"{key} {p}", lambda s, k=key, q=p: s["timing"][k][q])
-    row("frames rejected", lambda s: s["frames"]["rejected_total"])
-    row("frames lost (sequence gaps)", lambda s: s["frames"]["gaps"])
-    row("stale / no fresh control periods", lambda s: s["frames"]["stale"])
-    row("late samples (newest used instead)", lambda s: s["frames"]["late_samples"])
-    row("grid re-phased on the plant", lambda s: s["rephases"])
-    return "\n".join(rows)

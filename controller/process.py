@@ -104,6 +104,8 @@ class _Grid:
     deadline_ns: float
     used_seq: int = -1
     """The measurement answered last: a cycle without a newer one is stale."""
+    offset_ns: int = 0
+    """The last sample frame's offset from the grid (0: on it), waiting for a second."""
 
 
 def check_options(options: ControllerOptions) -> None:
@@ -151,6 +153,8 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         self.emulator_stopped = False
         """The emulator ended its run (its stop event): not a restart to wait for."""
         self.emulator_restarts = 0
+        self.emulator_stalls = 0
+        """Silences after which the same emulator published on (not a restart)."""
 
     def _overrides(self, layout: int) -> dict:
         o = self.options
@@ -220,7 +224,7 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         run = self._run_lockstep if lockstep else self._run_realtime
         while True:
             run(measurements, emulator)
-            if not self._emulator_came_back(measurements):
+            if not self._emulator_came_back(measurements, emulator):
                 break
         token.undeclare()
         events.undeclare()
@@ -231,14 +235,19 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         if frame is not None and frame.code == EVENT_STOP:
             self.emulator_stopped = True
 
-    def _emulator_came_back(self, measurements: NewestFrame) -> bool:
-        """After the loop ended: wait for a restarted emulator and start over on it, unless
-        the run ended (stop signal, duration, the emulator's stop event)."""
+    def _emulator_came_back(self, measurements: NewestFrame, emulator: PeerWatch) -> bool:
+        """After the loop ended: wait for the emulator to publish again, unless the run
+        ended (stop signal, duration, the emulator's stop event). A restarted emulator (a new
+        liveliness token, its sequence from 0) is started over on; the same one, silent
+        for a while (a stalled host), is carried on with as it was: resetting the
+        identifier then made the SISO plant diverge under a CPU hog on each core."""
         o = self.options
         if self.stop.is_set() or self.emulator_stopped or self._duration_over():
             return False
-        print(f"controller: the emulator vanished without stopping; waiting up to "
+        how = "vanished" if emulator.gone.is_set() else f"was silent for {SILENCE_S:g} s"
+        print(f"controller: the emulator {how} without stopping; waiting up to "
               f"{o.wait_peer:g} s for it to come back", flush=True)
+        appearances, last_seq = emulator.appearances, self.decoder.last_seq
         measurements.clear()
         self.decoder.restart()
         self.event_decoder.restart()
@@ -248,7 +257,13 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
             return False
         first = measurements.newest
         assert first is not None, "arrived is set only after newest"
-        self._start_over(first)
+        if emulator.appearances == appearances and first.seq > last_seq:
+            self.emulator_stalls += 1
+            self.silent_stop = False
+            print(f"controller: the emulator is back, the same run (stall "
+                  f"#{self.emulator_stalls}); carrying on", flush=True)
+        else:
+            self._start_over(first)
         return True
 
     def _start_over(self, first: Frame) -> None:
@@ -360,13 +375,19 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
     def _follow_phase(self, grid: _Grid, sample: Frame | None, expected_ns: int) -> None:
         """Keep the grid on the plant's sample instants: an emulator that re-anchored after
         an overrun (or a restarted one) publishes them at another phase of the period; the
-        grid moves later by that offset (modulo Ts), counted in ``rephases``."""
+        grid moves later by that offset (modulo Ts), counted in ``rephases``, once two
+        sample frames in a row show the same offset. One late frame (the emulator woke late
+        on a busy host) moved the grid by its lateness and the next, on time, by the rest of
+        the period: that sample was then answered a whole period late (a CPU hog on each
+        core: 26-94 re-phases in 10 s of the SISO plant, which diverged)."""
         if sample is None:
             return
         shift = phase_shift_ns(sample.send_ns, expected_ns, grid.ts_ns, _TOLERANCE_NS)
-        if shift:
+        confirmed = shift and grid.offset_ns and abs(shift - grid.offset_ns) <= _TOLERANCE_NS
+        if confirmed:
             grid.clock.shift(shift)
             self.rephases += 1
+        grid.offset_ns = 0 if confirmed else shift
 
     def _maybe_flush(self) -> None:
         """Once a second, right after a cycle's control went out (the next sample is most of
@@ -387,6 +408,7 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
                        "late_samples": self.late_samples},
             "rephases": self.rephases,
             "emulator_restarts": self.emulator_restarts,
+            "emulator_stalls": self.emulator_stalls,
             "controller": self._addon_summary(),
             "stopped_by": self.stop.signal_name or ("emulator silent" if self.silent_stop
                                                     else "end"),

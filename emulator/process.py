@@ -1,12 +1,18 @@
 """The emulator process: the plant paced in wall-clock time (or lockstep) behind Zenoh.
 
 Real time: the plant steps on an absolute dt grid; each step it publishes a measurement frame
-(every ``publish_every`` steps), applies the newest valid control (zero-order hold; a plant
-that steps at the controller's own period first waits up to ``answer_window`` for the control
-answering this very measurement), and steps. Overrun policy: a late step is counted; the loop
-runs the next steps without sleeping to catch up, as long as it is at most ``max_catchup``
-steps behind; further behind, the grid is re-anchored to now, the steps skipped in wall time
-are counted, and an event is published (plant time then lags wall time by the skipped steps).
+(every ``publish_every`` steps), applies the newest valid control (zero-order hold), and steps.
+Overrun policy: a late step is counted; the loop runs the next steps without sleeping to catch
+up, as long as at most ``max_catchup`` steps are due; with more due, the grid moves on to its
+first instant after now (its phase kept), the steps skipped in wall time are counted, and an
+event is published (plant time then lags wall time by the skipped steps).
+A plant that steps at the controller's own period (the SISO plant, a discrete plant at Ts)
+holds under host stalls by waiting: each sample step waits for the control answering its own
+measurement, up to ``answer_window`` (one period by default), and never catches up: a step
+that waited past the next deadline re-anchors the grid (``max_catchup`` 0), so the next
+sample again leaves the controller a whole period. A step on a stale control instead delays
+the loop by a sample, which the pole-shift design does not know of: under a CPU hog on each
+core, with a 5 ms window, 3 of 3 10-s runs diverged (|y| 1e24-1e26).
 Watchdog: with no valid control for ``watchdog_periods`` controller periods (armed by the
 first control) the add-on input returns to 0 (PI alone), an event is published, and control
 resumes with the next valid frame.
@@ -66,8 +72,8 @@ STOP_REPEATS = 3
 """How many times the stop event goes out (a lost one made the controller wait for a restart:
 seen once in nine runs at 1 % loss over UDP)."""
 _PUBLISHED_KEEP = 4096
-ANSWER_WINDOW_SISO_S = 0.005
-"""Default wait for the answer, for a plant that steps at the controller's rate."""
+TWIN_QUERY_S = 10.0
+"""Bound on the query for another emulator's liveliness token."""
 WRITE_SLACK_S = 0.0006
 """A slice of the recording or stats writes (at most 0.5 ms) starts only with this much of
 the step left."""
@@ -83,7 +89,9 @@ class EmulatorOptions(ProcessOptions):
     dt: float = 1e-3
     publish_every: int = 1
     watchdog_periods: int = 3
-    max_catchup: int = 5
+    max_catchup: int | None = None
+    """Steps the real-time loop may run late to catch up (None: 5, or 0 for a plant that
+    waits for its answers)."""
     record_every: int = 10
     seed: int = 1
     controller: str = "pi+st"
@@ -92,6 +100,8 @@ class EmulatorOptions(ProcessOptions):
     """Switch ambient excitation on (the scenario's own settings, or the defaults)."""
     ambient_seed: int | None = None
     answer_window: float | None = None
+    """How long a sample step waits for its answer (None: one period for a plant that steps
+    at the controller's period, 0 for a faster one)."""
     delay: float = 0.0
     """Added transport delay of each control (plant seconds; bridge.delay)."""
     delay_jitter: float = 0.0
@@ -171,8 +181,9 @@ class Outbox:
 
 
 class Overruns:
-    """The overrun policy's count: a step that ends more than ``max_catchup`` steps behind
-    re-anchors the grid, skipping the steps missed in wall time."""
+    """The overrun policy's count: a step that ends with more than ``max_catchup`` steps due
+    re-anchors the grid to its first instant after the step's end, skipping the steps
+    missed in wall time."""
 
     def __init__(self, max_catchup: int, dt: float) -> None:
         self.max_catchup = max_catchup
@@ -181,14 +192,14 @@ class Overruns:
         self.skipped = 0
 
     def skip(self, done_ns: int, deadline_ns: int) -> int:
-        """Steps to skip for a step done at ``done_ns``, late for ``deadline_ns`` (0: catch
-        up)."""
-        behind = (done_ns - deadline_ns) // self._step_ns
-        if behind <= self.max_catchup:
+        """Steps to skip for a step done at ``done_ns``, after the next step's
+        ``deadline_ns`` (0: catch up)."""
+        due = (done_ns - deadline_ns) // self._step_ns + 1
+        if due <= self.max_catchup:
             return 0
         self.reanchors += 1
-        self.skipped += behind
-        return behind
+        self.skipped += due
+        return due
 
 
 @dataclass(slots=True)
@@ -198,8 +209,6 @@ class _Pace:
     clock: PacingClock
     window_ns: int
     """How long a sample step waits for its answer (``_answer_window``)."""
-    applied_seq: int = -1
-    """The control frame applied last: another sequence number is a fresh control."""
     latency_us: float = 0.0
     """Of the control applied last (the telemetry holds it between controls)."""
 
@@ -234,12 +243,20 @@ class Emulator(PacedProcess[EmulatorOptions]):
                                           options.delay_seed)
         self.watchdog = Watchdog(options.watchdog_periods, SAMPLE_TIME_S)
         self.stale = StalePeriods(self.every)
-        self.overruns = Overruns(options.max_catchup, dt)
+        waits = self._answer_window() > 0
+        self.overruns = Overruns(options.max_catchup if options.max_catchup is not None
+                                 else 0 if waits else 5, dt)
+        self.answered = 0
+        """Sample steps whose answer came within the answer window."""
+        self.unanswered = 0
+        """Sample steps that waited the whole window and stepped on the held control."""
         self.controls_applied = 0
         self.controller_appearances = 0
         self.events_announced = 0
         """The plant's scenario events published so far."""
         self.steps_done = 0
+        self.controls: NewestFrame | None = None
+        """The control frames' slot (made in the session)."""
         self.trajectory = np.full((self.n_steps, len(self.plant.measurement()) + 2), np.nan)
 
     def _legends(self) -> dict[str, list[str]]:
@@ -266,8 +283,8 @@ class Emulator(PacedProcess[EmulatorOptions]):
         self.outbox.connect(session, self.keys, lossless=lockstep)
         self._refuse_a_twin(session)
         token = session.liveliness().declare_token(self.keys.alive("emulator"))
-        controls = NewestFrame(session, self.keys.ctrl, self.decoder, keep_all=lockstep,
-                               check=self.outbox.check)
+        controls = self.controls = NewestFrame(session, self.keys.ctrl, self.decoder,
+                                               keep_all=lockstep, check=self.outbox.check)
         # a new controller process starts its sequence at 0 again
         controller = PeerWatch(session, self.keys.alive("controller"),
                                on_appear=self.decoder.restart)
@@ -295,8 +312,11 @@ class Emulator(PacedProcess[EmulatorOptions]):
         self.outbox.stops(self.plant.time, STOP_REPEATS - 1)
 
     def _refuse_a_twin(self, session: zenoh.Session) -> None:
-        others = PeerWatch(session, self.keys.alive("emulator"))
-        if others.present.wait(0.3):
+        """Another emulator's token on this prefix refuses the run. A liveliness query
+        ends when every reachable node has answered (the timeout only bounds a silent one):
+        waiting 0.3 s for a subscriber's history let a twin through on a busy host."""
+        replies = session.liveliness().get(self.keys.alive("emulator"), timeout=TWIN_QUERY_S)
+        if any(reply.ok is not None for reply in replies):
             raise ValueError(f"another emulator is already running on prefix "
                              f"{self.options.prefix}")
 
@@ -393,8 +413,8 @@ class Emulator(PacedProcess[EmulatorOptions]):
                 break
             step = self._wait(pace, k)
             self._publish(step)
-            self._answer(pace, step, controls)
-            self._apply(pace, step, controls.newest, controller)
+            self._answer(pace, step, controls, controller)
+            self._apply(pace, step, controls.take(), controller)
             self._step(k, self.wall_s(step.woke_ns))
             self._account(pace, step)
 
@@ -408,24 +428,31 @@ class Emulator(PacedProcess[EmulatorOptions]):
         if step.sample or step.k % self.options.publish_every == 0:
             step.published = self._publish_meas(step.sample, step.k)
 
-    def _answer(self, pace: _Pace, step: _Step, controls: NewestFrame) -> None:
-        """A sample step waits up to the answer window for the control that answers it."""
-        if not (pace.window_ns and step.sample):
+    def _answer(self, pace: _Pace, step: _Step, controls: NewestFrame,
+                controller: PeerWatch) -> None:
+        """A sample step waits up to the answer window for the control that answers it
+        (unless the controller's token is gone: then the plant runs on its own grid)."""
+        if not (pace.window_ns and step.sample) or controller.gone.is_set():
             return
         waiting = time.monotonic_ns()
-        controls.wait_until(lambda: controls.newest is not None
-                            and controls.newest.answers >= step.published,
-                            # from now when catching up after a stall: a late step still
-                            # waits for its answer instead of running on the held control
-                            max(pace.clock.deadline_ns(), step.woke_ns) + pace.window_ns)
+        answered = controls.wait_until(lambda: controls.newest is not None
+                                       and controls.newest.answers >= step.published,
+                                       # from the wake-up when it is late: a late step still
+                                       # waits for its answer, not on the held control
+                                       max(pace.clock.deadline_ns(), step.woke_ns)
+                                       + pace.window_ns)
         step.waited_ns = time.monotonic_ns() - waiting
+        if answered:
+            self.answered += 1
+        else:
+            self.unanswered += 1
 
     def _apply(self, pace: _Pace, step: _Step, frame: Frame | None,
                controller: PeerWatch) -> None:
-        """The newest control if it is fresh, else the watchdog's verdict; what is due of
+        """A fresh control (not taken before), else the watchdog's verdict; what is due of
         the delayed controls; at the end of a controller period, its count."""
         step.applying_ns = time.monotonic_ns()
-        if frame is not None and frame.seq != pace.applied_seq:
+        if frame is not None:
             self._take(pace, step, frame)
         elif self.watchdog.expired(step.applying_ns):
             self._trip()
@@ -435,7 +462,6 @@ class Emulator(PacedProcess[EmulatorOptions]):
 
     def _take(self, pace: _Pace, step: _Step, frame: Frame) -> None:
         now = step.applying_ns
-        pace.applied_seq = frame.seq
         self.stale.fresh()
         pace.latency_us = (now - self.outbox.sent_ns.get(frame.answers, now)) / 1e3
         self.timing["loop_latency"].add(pace.latency_us)
@@ -490,15 +516,16 @@ class Emulator(PacedProcess[EmulatorOptions]):
         """How long a sample step may wait for the control that answers its measurement.
 
         A plant stepping at the controller's own period (the SISO plant) would otherwise apply
-        every control a whole sample late. A faster plant does not wait: it applies a control
-        at the first step boundary after its arrival, a computational delay below one dt.
-        Measured at dt = 1 ms (20 s of I-A): waiting up to 0.5 ms, loop latency p50 0.50 ms
-        but p99 2.0 ms (a late answer was applied a step later after all) and the waits ran
-        sample steps past their deadline; not waiting, p50 1.06 ms, p99 1.21 ms, no overrun
-        at a sample step."""
+        every late control a whole sample late: it waits up to one period (a 5 ms window let
+        a busy host make it diverge, module docstring). A faster plant does not wait: it
+        applies a control at the first step boundary after its arrival, a computational delay
+        below one dt. Measured at dt = 1 ms (20 s of I-A): waiting up to 0.5 ms, loop latency
+        p50 0.50 ms but p99 2.0 ms (a late answer was applied a step later after all) and the
+        waits ran sample steps past their deadline; not waiting, p50 1.06 ms, p99 1.21 ms, no
+        overrun at a sample step."""
         if self.options.answer_window is not None:
             return self.options.answer_window
-        return ANSWER_WINDOW_SISO_S if self.every == 1 else 0.0
+        return self.watchdog.timeout_s if self.every == 1 else 0.0
 
     # --- end --------------------------------------------------------------------------
     def summary(self, timing: bool = True) -> dict:
@@ -513,14 +540,32 @@ class Emulator(PacedProcess[EmulatorOptions]):
                                "reanchors": self.overruns.reanchors,
                                "steps_skipped": self.overruns.skipped},
             "watchdog": {"periods": self.watchdog.periods, "trips": self.watchdog.trips},
+            "answers": {"window_s": self._answer_window(), "answered": self.answered,
+                        "unanswered": self.unanswered},
+            "last_output": self._last_output(),
             "control_delay": {"delay_s": o.delay, "jitter_s": o.delay_jitter},
             "measurement_delay": {"delay_s": o.meas_delay, "jitter_s": o.meas_delay_jitter},
             "controller_appearances": self.controller_appearances,
             "timing": self.timing.summary() if timing else {},
-            "frames": {**self.decoder.counters(), "stale": self.stale.count},
+            "frames": {**self.decoder.counters(), "stale": self.stale.count,
+                       **self._control_fates()},
             "stopped_by": self.stop.signal_name or "end",
             "realtime_warnings": self.warnings,
         }
+
+    def _control_fates(self) -> dict:
+        """What became of the accepted controls besides being applied (real time): every
+        accepted control is applied, superseded by a newer one before a step took it, or,
+        at most one, still untaken when the loop ended."""
+        c = self.controls
+        return {"superseded": c.superseded if c else 0, "untaken": int(bool(c and c.untaken))}
+
+    def _last_output(self) -> dict:
+        """The plant's output now (the live status line and the verdict's divergence check)."""
+        meas = self.plant.measurement()
+        if self.layout == LAYOUT_SISO:
+            return {"name": "y", "value": float(meas[0])}
+        return {"name": "P78 (MW)", "value": float(100 * meas[dyn.A_P78])}
 
     def _write_results(self) -> None:
         try:

@@ -1,5 +1,7 @@
 """The benchmark runs and reports what the issues ask for (no timing assertions here)."""
 
+import pytest
+
 from tools.bench.suite import run_bench
 
 
@@ -38,3 +40,18 @@ def test_paced_pingpong_sleeps_between_round_trips():
     assert time.monotonic() - started >= 19 * 0.02  # the pacing really waited
     assert paced["n"] == 20 and paced["interval_s"] == 0.02
     assert 0 < paced["p50_us"] <= paced["p99_us"] <= paced["max_us"]
+
+
+@pytest.mark.slow
+def test_stress_runs_a_hil_case_under_a_hog_on_every_core_and_stops_them(tmp_path):
+    import os
+
+    from tools.bench.stress import cpu_hogs, stress_run
+
+    with cpu_hogs(30) as hogs:
+        assert len(hogs) == len(os.sched_getaffinity(0))
+        assert all(h.poll() is None for h in hogs)
+    assert all(h.poll() is not None for h in hogs)  # stopped on the way out
+    run = stress_run("siso", 3.0, "default", tmp_path / "siso")
+    assert run["exit_code"] == 0 and run["steps"] == run["steps_planned"] == 150
+    assert 0 <= run["answered_share"] <= 1 and isinstance(run["holds"], bool)

@@ -53,9 +53,25 @@ def test_run_passes_every_shared_flag_to_the_children():
     assert (emulator.ambient, emulator.ambient_seed) == (True, 3)
     assert (controller.probe, str(controller.model_in), str(controller.model_out)) == (
         False, "m.json", "o.json")
-    assert emulator.secure and controller.secure
     assert str(emulator.credentials) == str(controller.credentials) == "c.json"
     assert emulator.viewer == controller.viewer == "rerun+http://h:1"
+
+
+@pytest.mark.parametrize(("flags", "how"), [
+    ([], "run"), (["--tls-dir", "pki"], "run"), (["--credentials", "c"], "given"),
+    (["--secure"], "given"), (["--insecure"], "none")])
+def test_run_authenticates_unless_told_otherwise(flags, how):
+    from tools.cli.run import authentication
+
+    assert authentication(build_parser().parse_args(["run", *flags])) == how
+
+
+def test_insecure_contradicting_credentials_is_an_error():
+    from tools.cli.run import authentication
+
+    for given in (["--secure"], ["--credentials", "c"], ["--tls-dir", "pki"]):
+        with pytest.raises(ValueError, match="--insecure contradicts"):
+            authentication(build_parser().parse_args(["run", "--insecure", *given]))
 
 
 def test_run_with_defaults_passes_only_the_setting():

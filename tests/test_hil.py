@@ -18,7 +18,7 @@ from bridge.wire import Keys, encode_ctrl, encode_meas
 from emulator import dynamics as dyn
 from emulator.scenarios import builtin
 from tools.drivers.batch import simulate
-from tools.drivers.pair import child_commands, free_port, run_pair
+from tools.drivers.pair import child_commands, free_port, run_pair, stop_process
 from tools.studies.siso import SisoCase, run_siso
 
 RERUN = Path(sys.executable).with_name("rerun")
@@ -28,6 +28,19 @@ def _verifies(path: Path) -> bool:
     done = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True,
                           text=True, timeout=60)
     return done.returncode == 0
+
+
+def _stepping(stats_file: Path, timeout: float) -> bool:
+    """Wait until a running emulator's stats file counts steps."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            if json.loads(stats_file.read_text())["steps"] > 0:
+                return True
+        except (OSError, ValueError, KeyError):
+            pass  # not written yet
+        time.sleep(0.2)
+    return False
 
 
 def _stats(out: Path) -> tuple[dict, dict]:
@@ -56,18 +69,43 @@ def test_lockstep_upfc_equals_batch_bit_for_bit(tmp_path):
     np.testing.assert_array_equal(trajectory[:, 2 + dyn.A_MSE], batch.column("m_se"))
 
 
+def assert_accounted(emulator: dict, controller: dict) -> None:
+    """What holds for a real-time run on any machine, however busy (timing figures belong to
+    ``make bench``): the emulator ran its planned steps; each controller cycle answered a new
+    measurement or found none (stale); every control the controller published was accepted
+    by the emulator, rejected by reason, lost (a sequence gap) or, the answers to the last
+    two samples at most, still on its way when the emulator stopped listening; every accepted
+    control was applied, superseded by a newer one before a step took it, or (one at most)
+    untaken when the loop ended. Measurements likewise, the last two at most on their way."""
+    assert emulator["steps"] == emulator["steps_planned"]
+    assert controller["cycles"] == controller["controls_published"] + controller["frames"][
+        "stale"]
+    assert controller["controls_published"] == controller["deadline"]["cycles"]
+    ctrl = emulator["frames"]
+    assert ctrl["accepted"] == emulator["controls_applied"] + ctrl["superseded"] + ctrl[
+        "untaken"]
+    in_flight = controller["controls_published"] - (ctrl["accepted"] + ctrl["rejected_total"]
+                                                    + ctrl["gaps"])
+    assert 0 <= in_flight <= 2
+    meas = controller["frames"]
+    in_flight = emulator["measurements_published"] - (meas["accepted"] + meas["rejected_total"]
+                                                      + meas["gaps"])
+    assert 0 <= in_flight <= 2
+
+
 @pytest.mark.slow
-def test_realtime_run_completes_and_counts_add_up(tmp_path):
-    duration = 10.0
-    assert run_pair("I-A", duration, tmp_path) == 0
+@pytest.mark.parametrize("scenario", ["I-A", "siso"])
+def test_realtime_run_completes_and_counts_add_up(tmp_path, scenario):
+    assert run_pair(scenario, 10.0, tmp_path) == 0
     emulator, controller = _stats(tmp_path)
-    assert emulator["steps"] == round(duration / 1e-3)
-    # the controller joins after its start-up (0.3-1 s here), then answers every period
-    assert abs(controller["cycles"] - duration / 0.02) <= 0.15 * duration / 0.02
-    assert emulator["controls_applied"] >= controller["controls_published"] - 3
+    assert_accounted(emulator, controller)
+    assert controller["controls_published"] > 0  # the controller took part
     assert emulator["frames"]["rejected_total"] == 0
     assert controller["frames"]["rejected_total"] == 0
-    assert controller["controls_published"] == controller["deadline"]["cycles"]
+    if scenario == "siso":  # a plant that waits: each sample answered, or the wait counted
+        answers = emulator["answers"]
+        assert answers["answered"] + answers["unanswered"] == emulator["steps"]
+        assert np.isfinite(np.load(tmp_path / "emulator-trajectory.npy")).all()
     for name in ("emulator.rrd", "controller.rrd"):
         assert _verifies(tmp_path / name)
 
@@ -78,10 +116,9 @@ def test_stopping_run_mid_way_leaves_valid_files(tmp_path, sig):
     proc = subprocess.Popen([sys.executable, "-m", "tools.cli", "run", "--scenario", "I-A",
                              "--duration", "60", "--out", str(tmp_path)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (tmp_path / "emulator.rrd").exists():
-        time.sleep(0.2)
-    time.sleep(4.0)
+    # mid-way: once the plant is stepping (its stats file counts steps once a second); a
+    # fixed sleep after the recording appeared signalled a busy host's run before its loop
+    assert _stepping(tmp_path / "emulator-stats.json", 120), "the run never started stepping"
     proc.send_signal(sig)
     proc.wait(timeout=60)
     emulator, controller = _stats(tmp_path)
@@ -104,15 +141,19 @@ def test_missing_peer_times_out_with_a_message(tmp_path):
 def test_second_emulator_on_the_same_prefix_is_refused(tmp_path):
     port = free_port()
     first, _ = child_commands("siso", 3.0, tmp_path / "a", "realtime", "twin", port,
-                              ["--wait-peer", "3"], [])
+                              ["--wait-peer", "120"], [])
     second, _ = child_commands("siso", 3.0, tmp_path / "b", "realtime", "twin", port, [], [])
     second = [*second[: second.index("--listen")], "--connect", f"tcp/127.0.0.1:{port}"]
-    proc = subprocess.Popen(first, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(first, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                            text=True)
     try:
-        time.sleep(2.0)
+        assert proc.stdout is not None
+        # the first is up (its token declared) once it waits for its controller: a fixed
+        # sleep let it give up waiting before a slow start of the second on a busy host
+        assert "waiting for the controller" in proc.stdout.readline()
         done = subprocess.run(second, capture_output=True, text=True, timeout=60)
     finally:
-        proc.wait(timeout=60)
+        stop_process(proc)
     assert done.returncode == 2
     assert "another emulator is already running" in done.stderr
 

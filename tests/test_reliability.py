@@ -42,34 +42,54 @@ def _printed(path: Path, text: str) -> bool:
     return text in done.stdout
 
 
+def _until(out: Path, role: str, done, timeout_s: float) -> dict:
+    """The process's stats once ``done(stats)`` holds (it rewrites them once a second)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            stats = _stats(out, role)
+        except (OSError, ValueError):
+            stats = None  # not written yet
+        if stats is not None and done(stats):
+            return stats
+        time.sleep(0.1)
+    raise AssertionError(f"{role}'s stats never showed what was awaited within {timeout_s} s")
+
+
 @pytest.mark.slow
 def test_a_killed_controller_is_replaced_without_restarting_the_emulator(tmp_path):
-    """SIGKILL the controller mid-run: the emulator keeps its pace, the add-on input is 0 within
-    3 controller periods of the last control, and a new controller process takes over."""
+    """SIGKILL the controller mid-run: the emulator keeps stepping, holds the last control
+    until the watchdog trips (within 3 controller periods of the last control on the wall
+    clock), then applies exactly 0 until a new controller process takes over. Each phase
+    waits for the emulator's stats to show the previous one, not for a fixed time: on a busy
+    host a process can take seconds to start."""
     port = free_port()
     # the fixed add-on changes u every period, so the held control is the last one applied
     # (the self-tuning one holds its probe 100 ms while it commissions itself)
-    emulator_cmd, controller_cmd = child_commands("I-A", 12.0, tmp_path, "realtime", "kill",
+    emulator_cmd, controller_cmd = child_commands("I-A", 300.0, tmp_path, "realtime", "kill",
                                                   port, [], ["--addon", "pi+st-fixed"])
     emulator = subprocess.Popen(emulator_cmd, stdout=subprocess.DEVNULL)
     first = subprocess.Popen(controller_cmd, stdout=subprocess.DEVNULL)
     second = None
     try:
-        _wait_for_file(tmp_path / "controller-stats.json", 60)  # written once it runs
-        time.sleep(3.0)
+        _until(tmp_path, "emulator", lambda s: s["controls_applied"] > 50, 120)
         first.kill()  # SIGKILL, by PID
         first.wait(timeout=30)
-        time.sleep(1.5)
+        _until(tmp_path, "emulator", lambda s: s["watchdog"]["trips"] >= 1, 60)
         second = subprocess.Popen(controller_cmd, stdout=subprocess.DEVNULL)
+        taken_over = _until(tmp_path, "emulator", lambda s: s["controller_appearances"] == 2,
+                            120)["controls_applied"]
+        _until(tmp_path, "emulator", lambda s: s["controls_applied"] > taken_over + 100, 120)
+        emulator.send_signal(signal.SIGINT)
         assert emulator.wait(timeout=90) == 0
-        assert second.wait(timeout=60) == 0
+        assert second.wait(timeout=60) == 0  # it ends on the emulator's stop event
     finally:
         for proc in (emulator, first, second):
             if proc is not None and proc.poll() is None:
                 proc.kill()
                 proc.wait()
     stats = _stats(tmp_path, "emulator")
-    assert stats["steps"] == 12000
+    assert stats["stopped_by"] == "SIGINT" and stats["steps"] > 0
     assert stats["watchdog"]["trips"] >= 1
     assert stats["controller_appearances"] == 2
     trajectory = np.load(tmp_path / "emulator-trajectory.npy")
@@ -79,18 +99,17 @@ def test_a_killed_controller_is_replaced_without_restarting_the_emulator(tmp_pat
     gaps = np.diff(active)
     k = int(np.argmax(gaps))
     last, resumed = active[k], active[k + 1]
-    assert t[resumed] - t[last] > 1.0  # the 1.5 s without a controller
-    # the last control was held, then u was 0 within the watchdog's 3 periods of the first
-    # control that did not come (the watchdog counts from the last one applied: measured
-    # 60-67 ms, the excess the emulator's own wake-up tails)
+    assert resumed > last + 1
+    # the last control was held, then u was exactly 0 until the next controller: the
+    # watchdog counts wall time from the last control applied (3 periods) and plant time
+    # never runs ahead of wall time by more than the catch-up (5 steps), so the hold in
+    # plant time is at most 3 periods, the catch-up, the late step and the step of the trip
     applied = last
     while u[applied - 1] == u[last]:
         applied -= 1
     held = t[last + 1] - t[applied]
-    assert TS < held <= (WATCHDOG_PERIODS + 1) * TS
+    assert 0 < held <= WATCHDOG_PERIODS * TS + 7e-3 + 1e-9
     assert np.all(u[last + 1:resumed] == 0.0)
-    assert np.count_nonzero(u[resumed:]) > 0.5 * (t[-1] - t[resumed]) / 1e-3
-    assert _stats(tmp_path, "controller")["controls_published"] > 100  # the second one
     for note in ("watchdog trip", "controller #2 joined", "watchdog clear"):
         assert _printed(tmp_path / "emulator.rrd", note)
 

@@ -91,9 +91,16 @@ def test_stale_periods_count_the_controller_periods_without_a_fresh_control():
 
 def test_overruns_catch_up_to_the_limit_then_reanchor():
     overruns = Overruns(max_catchup=5, dt=1e-3)
-    assert overruns.skip(done_ns=5 * MS + 1, deadline_ns=0) == 0
-    assert overruns.skip(done_ns=7 * MS + 5, deadline_ns=0) == 7
-    assert (overruns.reanchors, overruns.skipped) == (1, 7)
+    assert overruns.skip(done_ns=4 * MS + 1, deadline_ns=0) == 0  # 5 steps due: catch up
+    # 8 steps due (deadlines 0 ... 7 ms): the grid moves on to 8 ms, after the step's end
+    assert overruns.skip(done_ns=7 * MS + 5, deadline_ns=0) == 8
+    assert (overruns.reanchors, overruns.skipped) == (1, 8)
+
+
+def test_a_plant_that_waits_for_its_answers_never_catches_up():
+    overruns = Overruns(max_catchup=0, dt=0.02)
+    assert overruns.skip(done_ns=1, deadline_ns=0) == 1  # just late: the next instant
+    assert (overruns.reanchors, overruns.skipped) == (1, 1)
 
 
 class _Toy(PacedProcess):

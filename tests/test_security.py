@@ -6,6 +6,7 @@ config, then ``Security.open``); rogues run whatever configuration they like, wi
 control of their own, so every refusal seen here is the emulator's (or the controller's)."""
 
 import json
+import socket
 import subprocess
 import sys
 import threading
@@ -24,8 +25,10 @@ from bridge.security import (
     TlsFiles,
     add_security_arguments,
     env_password,
+    ephemeral_credentials,
     load_credentials,
     make_certificates,
+    private_runtime_dir,
     security_from_args,
     tls_files,
     write_credentials,
@@ -466,3 +469,158 @@ def test_a_run_over_tls_with_generated_keys(tmp_path):
     assert emulator["controls_applied"] == 100
     secret = (keys / "credentials").read_text().split("\n")[0].partition(":")[2]
     assert secret and secret not in done.stdout + done.stderr
+
+
+# ---------------------------------------------------------------------------------------
+# per-run credentials (upfc-hil run)
+
+
+def _dead_pid() -> int:
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    return child.pid
+
+
+def test_run_credentials_are_private_random_and_gone_after_the_run(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
+    with pytest.raises(RuntimeError), ephemeral_credentials() as path:
+        assert path.parent == tmp_path / "upfc-hil"
+        assert oct(path.stat().st_mode & 0o777) == "0o600"
+        assert oct(path.parent.stat().st_mode & 0o777) == "0o700"
+        first = load_credentials(path)
+        assert sorted(first.passwords) == ["controller", "emulator"]
+        with ephemeral_credentials() as other:
+            assert load_credentials(other).passwords != first.passwords
+        assert not other.exists()
+        raise RuntimeError("the run crashed")
+    assert not path.exists()  # removed on the way out, whatever happened
+
+
+def test_a_crashed_run_s_credentials_are_removed_at_the_next_start(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
+    folder = private_runtime_dir()
+    stale = write_credentials(folder / f"run-{_dead_pid()}-0123456789ab.credentials")
+    alive = write_credentials(folder / "run-1-0123456789ab.credentials")  # init: alive
+    with ephemeral_credentials():
+        assert not stale.exists()
+        assert alive.exists()  # another run still going: kept
+
+
+def test_a_private_folder_someone_could_enter_is_refused(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
+    (tmp_path / "upfc-hil").mkdir(mode=0o755)
+    (tmp_path / "upfc-hil").chmod(0o755)
+    with pytest.raises(SecurityError, match="not a private folder"), ephemeral_credentials():
+        pass
+
+
+def _children(pid: int) -> list[int]:
+    """The PIDs whose parent is ``pid`` (from /proc)."""
+    found = []
+    for stat_file in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat_file.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat_file.parent.name))
+    return found
+
+
+def _emulator_endpoint(run_pid: int, timeout: float) -> tuple[str, str] | None:
+    """(listen endpoint, prefix) of the emulator a ``upfc-hil run`` started, read from its
+    command line as any process on the host can."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for pid in _children(run_pid):
+            try:
+                argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode().split("\0")
+            except OSError:
+                continue
+            if "emulator" in argv and "--listen" in argv:
+                return argv[argv.index("--listen") + 1], argv[argv.index("--prefix") + 1]
+        time.sleep(0.05)
+    return None
+
+
+def _accepts(endpoint: str) -> bool:
+    """The endpoint takes TCP connections (the emulator is listening)."""
+    host, port = endpoint.split("/", 1)[1].rsplit(":", 1)
+    try:
+        socket.create_connection((host, int(port)), timeout=0.5).close()
+    except OSError:
+        return False
+    return True
+
+
+def _hijack(mode: str, out: Path, extra: list[str], duration: float = 6.0) -> dict:
+    """A default ``upfc-hil run`` with a rogue on the host that finds the emulator's endpoint
+    and prefix and answers every measurement it sees with a well-formed control (without
+    credentials, and as the controller with a guessed password). Refused a link, it sees
+    nothing to answer."""
+    run = subprocess.Popen([sys.executable, "-m", "tools.cli", "run", "--scenario", "I-A",
+                            "--duration", str(duration), "--mode", mode, "--out", str(out),
+                            *extra], stdout=subprocess.DEVNULL)
+    rogues: list[zenoh.Session] = []
+    answered = 0
+    try:
+        found = _emulator_endpoint(run.pid, 60)
+        assert found is not None, "the run never started its emulator"
+        endpoint, prefix = found
+        keys = Keys(prefix)
+        assert _wait(lambda: _accepts(endpoint), 60), "the emulator never listened"
+        rogues = [_rogue(endpoint), _rogue(endpoint, "controller", "guessed-password")]
+        seen: list[tuple[int, float]] = []
+        for rogue in rogues:
+            rogue.declare_subscriber(keys.meas, lambda s: seen.append(
+                HEADER.unpack_from(s.payload.to_bytes())[3:5]))
+        links = [0, 0]  # the most peers each rogue had while the run went
+        deadline = time.monotonic() + duration + 90
+        while time.monotonic() < deadline and run.poll() is None:
+            links = [max(n, len(list(r.info.peers_zid()))) for n, r in zip(links, rogues,
+                                                                          strict=True)]
+            if seen:
+                seq, plant_time = seen[-1]
+                for rogue in rogues:
+                    rogue.put(keys.ctrl, encode_ctrl(10**12 + answered, plant_time, 0, seq,
+                                                     0.5, 0.9, 1))
+                answered += 1
+            time.sleep(0.005)
+    finally:
+        for rogue in rogues:
+            rogue.close()
+        run.wait(timeout=120)
+    emulator = json.loads((out / "emulator-stats.json").read_text())
+    controller = json.loads((out / "controller-stats.json").read_text())
+    return {"exit": run.returncode, "links": links, "answered": answered,
+            "emulator": emulator, "controller": controller}
+
+
+@pytest.mark.slow
+def test_a_default_lockstep_run_cannot_be_hijacked_from_the_host(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
+    seen = _hijack("lockstep", tmp_path / "run", [])
+    assert seen["exit"] == 0 and seen["links"] == [0, 0]
+    emulator, controller = seen["emulator"], seen["controller"]
+    assert emulator["frames"]["rejected_total"] == 0  # nothing foreign even arrived
+    assert emulator["controls_applied"] == controller["controls_published"] == 300
+    trajectory = np.load(tmp_path / "run" / "emulator-trajectory.npy")
+    batch = simulate(builtin("I-A"), "pi+st", duration=6.0)
+    np.testing.assert_array_equal(100.0 * trajectory[:, 2 + dyn.A_P78], batch.column("p78_mw"))
+    assert not list((tmp_path / "upfc-hil").iterdir())  # the run's credentials are gone
+
+
+@pytest.mark.slow
+def test_a_default_realtime_run_cannot_be_hijacked_and_insecure_still_runs(tmp_path,
+                                                                           monkeypatch):
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
+    seen = _hijack("realtime", tmp_path / "run", [], duration=4.0)
+    assert seen["exit"] == 0 and seen["links"] == [0, 0]
+    frames = seen["emulator"]["frames"]
+    assert frames["rejected_total"] == 0
+    # every control that reached the plant was the controller's (none foreign arrived)
+    assert frames["accepted"] <= seen["controller"]["controls_published"]
+    insecure = _hijack("lockstep", tmp_path / "insecure", ["--insecure"], duration=2.0)
+    # without authentication anyone could link, see the measurements and answer them (the
+    # rogue that offers a password refuses an acceptor without authentication itself)
+    assert insecure["exit"] == 0 and insecure["links"] == [1, 0] and insecure["answered"] > 0

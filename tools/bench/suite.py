@@ -246,6 +246,7 @@ def _hil_figures(out) -> dict:
 def hil_bench(duration: float = 60.0) -> dict:
     """Real-time I-A runs with SCHED_FIFO, pinning and mlockall, idle and with the controller's
     core loaded by a bounded busy process, beside raw UDP and Zenoh ping-pongs."""
+    from bridge.floor import record_floor
     from tools.drivers.pair import run_pair
     from tools.harness.pingpong import udp_pingpong, zenoh_pingpong
 
@@ -257,6 +258,7 @@ def hil_bench(duration: float = 60.0) -> dict:
         "zenoh_pingpong": zenoh_pingpong(priority=RT_PRIORITY),
         "zenoh_pingpong_paced": zenoh_pingpong(paced, RT_PRIORITY, SAMPLE_TIME_S),
         "platform_floor": platform_floor(duration / 2)}
+    record_floor(result["platform_floor"])  # what the runs' verdicts judge timing against
     with tempfile.TemporaryDirectory() as tmp:
         for case in ("idle", "loaded"):
             out = Path(tmp) / case
@@ -351,10 +353,14 @@ def soak_bench(seconds: float, scenario: str) -> dict:
 
 
 def run_bench(repeats: int = 5, jit: bool = True, hil_s: float = 0.0,
-              study: bool = False, soak_s: float = 0.0) -> dict:
+              study: bool = False, soak_s: float = 0.0, stress_s: float = 0.0,
+              stress_repeats: int = 3,
+              stress_settings: tuple[str, ...] = ("default", "rt")) -> dict:
     """Controller and plant; JIT start-up unless ``jit`` is False; real-time HIL runs of
     ``hil_s`` seconds when positive; the whole Table II study and the reduced adaptive study
-    when ``study``; a soak of ``soak_s`` seconds of each plant in real time when positive."""
+    when ``study``; a soak of ``soak_s`` seconds of each plant in real time when positive;
+    the HIL cases under a CPU hog on every core, ``stress_s`` seconds a run, when positive
+    (``tools.bench.stress``)."""
     result = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                           "processor": platform.machine()},
               "controller": controller_bench(repeats), "addon": addon_bench(repeats),
@@ -368,6 +374,10 @@ def run_bench(repeats: int = 5, jit: bool = True, hil_s: float = 0.0,
         result["hil"] = hil_bench(hil_s)
     if soak_s > 0:
         result["soak"] = {name: soak_bench(soak_s, name) for name in ("I-A", "siso")}
+    if stress_s > 0:
+        from tools.bench.stress import stress_bench
+
+        result["stress"] = stress_bench(stress_s, stress_repeats, stress_settings)
     return result
 
 

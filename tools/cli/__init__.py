@@ -7,6 +7,7 @@ Most live here; ``report`` and ``view`` are their own tools' modules, which hold
 
 import argparse
 import importlib
+import os
 import sys
 
 COMMANDS = (
@@ -49,3 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, RuntimeError) as exc:
         print(f"upfc-hil: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader closed early (``| head``): not a failure; nothing more to print
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0

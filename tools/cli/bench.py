@@ -21,6 +21,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--soak", type=float, default=0.0, metavar="S",
                         help="also soak each plant (I-A, siso) for S seconds in real time "
                              "(make soak: 1800)")
+    parser.add_argument("--stress", type=float, default=0.0, metavar="S",
+                        help="also run the HIL cases (SISO, I-A) S seconds each with a CPU hog "
+                             "on every core, at default settings and with --rt-priority 80 "
+                             "--pin --mlock")
+    parser.add_argument("--stress-repeats", type=positive_int, default=3, metavar="N",
+                        help="SISO runs per setting under --stress (3)")
+    parser.add_argument("--stress-settings", nargs="+", choices=("default", "rt"),
+                        default=["default", "rt"], help="which settings --stress runs")
     parser.add_argument("--study", action="store_true",
                         help="also time the whole Table II study (make bench does)")
 
@@ -29,7 +37,9 @@ def run(args: argparse.Namespace) -> int:
     from tools.bench.suite import run_bench
 
     result = run_bench(repeats=args.repeats, jit=not args.no_jit, hil_s=args.hil,
-                       study=args.study, soak_s=args.soak)
+                       study=args.study, soak_s=args.soak, stress_s=args.stress,
+                       stress_repeats=args.stress_repeats,
+                       stress_settings=tuple(args.stress_settings))
     text = json.dumps(result, indent=2) + "\n"
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

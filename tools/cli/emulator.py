@@ -44,8 +44,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seed of both paths' jitter (1)")
     parser.add_argument("--answer-window", type=float, metavar="S",
                         help="at a controller sample, wait up to this long for the answer "
-                             "before stepping (default: 5 ms for the SISO plant, whose step "
-                             "is the controller's period; 0 for a faster plant)")
+                             "before stepping (default: the watchdog's periods for the SISO "
+                             "plant, whose step is the controller's period: it waits rather "
+                             "than step on a stale control; 0 for a faster plant)")
     add_process_arguments(parser)
 
 

@@ -34,7 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the add-on the controller runs (pi+st: the self-tuning one)")
     add_addon_arguments(parser)
     add_ambient_arguments(parser)
-    add_security_arguments(parser)
+    add_security_arguments(parser, run_makes_credentials=True)
+    parser.add_argument("--insecure", action="store_true",
+                        help="no authentication: anyone on this host can then actuate the "
+                             "plant (by default the run makes its own credentials)")
     live = parser.add_mutually_exclusive_group()
     live.add_argument("--spawn", action="store_true",
                       help="start a Rerun viewer (bound to 127.0.0.1) and stream both "
@@ -54,8 +57,6 @@ def child_flags(args: argparse.Namespace, viewer: str | None) -> tuple[list[str]
     both = []
     if viewer:
         both += ["--viewer", viewer]
-    if args.secure or args.credentials or args.tls_dir:
-        both.append("--secure")
     emulator = [*forward(args, _child_parser(emulator_command), _SET_BY_RUN), *both,
                 "--controller", args.controller, *(["--cpu", "0"] if args.pin else [])]
     controller = [*forward(args, _child_parser(controller_command), _SET_BY_RUN), *both,
@@ -73,4 +74,14 @@ def run(args: argparse.Namespace) -> int:
         viewer = spawn_viewer()
     emulator, controller = child_flags(args, viewer)
     return run_pair(args.scenario, args.duration, writable_dir(args.out), args.mode,
-                    emulator, controller, scheme="tls" if args.tls_dir else "tcp")
+                    emulator, controller, scheme="tls" if args.tls_dir else "tcp",
+                    authentication=authentication(args))
+
+
+def authentication(args: argparse.Namespace) -> str:
+    """``run_pair``'s authentication for the flags: the run's own credentials unless given
+    (``--secure``: from the environment; ``--credentials``) or refused (``--insecure``)."""
+    given = args.secure or args.credentials is not None
+    if args.insecure and (given or args.tls_dir):
+        raise ValueError("--insecure contradicts --secure, --credentials and --tls-dir")
+    return "none" if args.insecure else "given" if given else "run"

@@ -1,23 +1,38 @@
-"""``upfc-hil stats``: a run folder's deadline statistics."""
+"""``upfc-hil stats``: a run folder's summary and verdict (``bridge.summary``).
+
+The verdict is judged again from the stats files, with the platform floor and the exit codes
+the supervisor recorded in ``run-summary.json`` (the same verdict as at the end of the run);
+without that file, with this machine's floor and no exit codes."""
 
 import argparse
 import json
 from pathlib import Path
 
-HELP = "print a run folder's deadline statistics"
+HELP = "print a run folder's summary and verdict"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("dir", type=Path)
-    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--json", action="store_true",
+                        help="the stats files and the verdict as JSON")
 
 
 def run(args: argparse.Namespace) -> int:
-    from bridge.stats import format_table
-    from tools.drivers.pair import load_stats
+    from bridge.floor import last_floor
+    from bridge.summary import print_summary, verdict
+    from tools.drivers.pair import load_run_summary, load_stats
 
     stats = load_stats(args.dir)
     if not stats:
         raise ValueError(f"no emulator-stats.json or controller-stats.json in {args.dir}")
-    print(json.dumps(stats, indent=2) if args.json else format_table(stats))
+    recorded = load_run_summary(args.dir)
+    if recorded is not None and recorded.get("run_id") in {s.get("run_id")
+                                                           for s in stats.values()}:
+        judged = verdict(stats, recorded.get("floor"), exit_codes=recorded.get("exit_codes"))
+    else:
+        judged = verdict(stats, last_floor())
+    if args.json:
+        print(json.dumps({**stats, "verdict": judged.as_dict()}, indent=2))
+    else:
+        print_summary(stats, judged)
     return 0
