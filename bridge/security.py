@@ -458,7 +458,9 @@ class Security:
                       "scouting/multicast/enabled": False}
         if self.tls is not None:
             keys["transport/link/protocols"] = ["tls"]  # no plain-TCP fallback
-            keys["transport/link/tls"] = {
+            # key by key: one object would replace the session's other TLS link settings
+            # (its send buffer, bridge.session.SEND_BUFFER_BYTES)
+            keys.update({f"transport/link/tls/{name}": value for name, value in {
                 "root_ca_certificate": str(self.tls.ca),
                 "listen_certificate": str(self.tls.certificate),
                 "listen_private_key": str(self.tls.private_key),
@@ -466,7 +468,7 @@ class Security:
                 "connect_private_key": str(self.tls.private_key),
                 # not close_link_on_expiration: with the low-latency transport zenoh 1.10.2
                 # panics when such a link closes ("handle should be set", tls.rs:192)
-                "enable_mtls": True, "verify_name_on_connect": True}
+                "enable_mtls": True, "verify_name_on_connect": True}.items()})
         return keys
 
     def redacted_keys(self) -> dict:

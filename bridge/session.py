@@ -6,8 +6,14 @@ Peer mode with explicit TCP endpoints on loopback and multicast scouting off by 
 anything else. Zenoh's low-latency unicast transport (with its QoS off, as it requires) on
 every session: it must be on at both ends of a link, and here every session is opened by this
 module (measured: loopback round trip p50 88 -> 46 us, HIL loop latency p50 1.05 -> 0.70 ms).
-Measurements and controls are small and periodic: published express, dropped rather than
-blocked under congestion (the real-time priority takes effect only where QoS is on).
+Measurements and controls are small and periodic: published express, with the real-time
+priority and DROP congestion control (both act only in Zenoh's queued transport, with QoS on).
+
+The low-latency transport has no queue: ``put()`` writes the socket in the caller's thread
+(zenoh ``unicast/lowlatency/link.rs``: ``block_in_place`` around ``write_all``), so no
+congestion control is ever consulted and a TCP link that stops acknowledging blocks ``put()``
+once the socket's send buffer is full. Hence every TCP and TLS link gets a send buffer large
+enough to hold a whole lease of the emulator's stream (``SEND_BUFFER_BYTES``).
 """
 
 import argparse
@@ -20,6 +26,18 @@ import zenoh
 from bridge.security import Security
 
 DEFAULT_PORT = 7447
+SEND_BUFFER_BYTES = 4 * 1024 * 1024
+"""SO_SNDBUF of TCP and TLS links (Linux grants twice this, at most 2 * net.core.wmem_max;
+4 MiB is also the most its autotuning may grow a socket to). Autotuned, the emulator's
+socket held 69 kB: in a 0.5 s blackout (no ACK coming back) it was full 65-85 ms in, and
+``put()`` then blocked until the first retransmission after the blackout was acknowledged,
+567-615 ms. Unacknowledged, the stream takes ~1 MB/s of buffer until the first
+retransmission timeout, then ~210 kB/s: 8 MB outlasts the 10 s lease, after which Zenoh
+closes the link and a put no longer waits on it (measured: 2.2 MB queued in a 14 s
+blackout, no put over 8 ms). The lease cannot free a put already blocked (closing the link
+first writes a Close message under the lock the blocked write holds). With the default
+wmem_max (212 992) the buffer is 416 kB: full 1.7 s into a 2.5 s blackout, a put then
+blocked 1.4 s."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +67,8 @@ class SessionOptions:
         config.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         config.insert_json5("transport/unicast/lowlatency", "true")
         config.insert_json5("transport/unicast/qos/enabled", "false")
+        for protocol in ("tcp", "tls"):
+            config.insert_json5(f"transport/link/{protocol}/so_sndbuf", str(SEND_BUFFER_BYTES))
         for key, value in self.extra.items():
             config.insert_json5(key, json.dumps(value))
         return config
@@ -87,7 +107,9 @@ def open_session(options: SessionOptions) -> zenoh.Session:
 def realtime_publisher(session: zenoh.Session, key: str,
                        lossless: bool = False) -> zenoh.Publisher:
     """Express, real-time priority, drop under congestion: in real time a late frame is a
-    useless frame. ``lossless`` (lockstep) blocks instead: there every frame is waited for."""
+    useless frame. ``lossless`` (lockstep) blocks instead: there every frame is waited for.
+    Both act only on a link with Zenoh's queued transport (a peer without the low-latency
+    one): on the low-latency transport ``put()`` writes the socket (``SEND_BUFFER_BYTES``)."""
     congestion = zenoh.CongestionControl.BLOCK if lossless else zenoh.CongestionControl.DROP
     return session.declare_publisher(key, express=True, priority=zenoh.Priority.REAL_TIME,
                                      congestion_control=congestion)

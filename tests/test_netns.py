@@ -6,6 +6,7 @@ receiving side, and reads both stats files. An event logger beside the emulator 
 emulator namespace's loopback, which no rule touches) times the watchdog events.
 """
 
+import itertools
 import json
 import subprocess
 import sys
@@ -39,6 +40,9 @@ LOGGER_PORT = 7448
 """The emulator also listens on its namespace's loopback here, for the event logger."""
 START_TIMEOUT_S = 60.0
 GRACE_S = 15.0
+WATCH_AFTER_S = 1.0
+"""How long the sends are watched after a burst: the first retransmission after a 0.5 s
+blackout comes 0.1-0.2 s after it (retransmission timeouts 0.2 s, then 0.4 s)."""
 LOSSLESS_END_S = 2.0
 """The steady loss ends this long (wall time) before the run does: the stop event and the
 streams' last frames then arrive (a lost stop event leaves the controller waiting 20 s for
@@ -64,6 +68,8 @@ class NetRun:
     trajectory: np.ndarray
     wall_s: float
     logs: dict[str, str] = field(default_factory=dict)
+    send_queues: list[netns.SendQueue] = field(default_factory=list)
+    """The emulator's TCP send queue, read around the burst (``watch``)."""
 
     def event_times(self, code: int) -> list[int]:
         """The emulator's send times (monotonic ns) of its events with this code."""
@@ -82,17 +88,42 @@ def _wait_started(out: Path, procs: list[subprocess.Popen], timeout: float) -> N
     raise AssertionError(f"the run did not start within {timeout:g} s")
 
 
+def _blackout(ns: str, at: float, length: float, watch_port: int | None
+              ) -> tuple[tuple[int, int, int, int], int, list[netns.SendQueue]]:
+    """100 % loss on ``ns``'s INPUT from monotonic time ``at`` for ``length`` s. Returns the
+    monotonic ns of its rule being added, added, being removed and stopped; the packets it
+    dropped; with ``watch_port``, the TCP send queues on that port from just before the rule
+    until ``WATCH_AFTER_S`` after it."""
+    time.sleep(max(0.0, at - time.monotonic()))
+    with ExitStack() as watching:
+        queues = (watching.enter_context(netns.watch_send_queues(ns, watch_port))
+                  if watch_port is not None else [])
+        adding = time.monotonic_ns()
+        with netns.drop_rule(ns, 1.0) as rule:
+            added = time.monotonic_ns()
+            time.sleep(length)
+            removing = time.monotonic_ns()
+        if watch_port is not None:
+            time.sleep(WATCH_AFTER_S)
+    assert rule.stopped_ns is not None, "set when the rule is removed"
+    return (adding, added, removing, rule.stopped_ns), rule.dropped(), queues
+
+
 def run_in_namespaces(out: Path, transport: str, duration: float, loss: float = 0.0,
                       burst: tuple[float, float] | None = None,
-                      scenario: str = "I-A") -> NetRun:
+                      scenario: str = "I-A", watch: bool = False) -> NetRun:
     """One real-time run with the emulator in namespace A and the controller in B.
 
     ``loss``: drop probability on both receivers' INPUT (both directions) from the first
     step on (not during the handshake and declarations: over UDP a lost declaration would
     silently cut a key off) until ``LOSSLESS_END_S`` before the end. ``burst = (start,
     length)``: 100 % loss on the emulator's INPUT (the controls) from ``start`` s after the
-    first step, for ``length`` s.
+    first step, for ``length`` s. ``watch`` (TCP): the emulator's send queue is read from the
+    burst's start until ``WATCH_AFTER_S`` after it. Rule counts are read once the rules are
+    gone (final).
     """
+    if watch and transport != "tcp":
+        raise ValueError("only a TCP socket has a send queue to watch")
     out.mkdir(parents=True, exist_ok=True)
     run_id = uuid.uuid4().hex[:12]
     prefix = f"upfc-hil/{run_id}"
@@ -112,6 +143,7 @@ def run_in_namespaces(out: Path, transport: str, duration: float, loss: float = 
         procs: dict[str, subprocess.Popen] = {}
         burst_ns = None
         dropped: dict[str, int] = {}
+        queues: list[netns.SendQueue] = []
         try:
             procs["emulator"] = subprocess.Popen(netns.in_ns(ns_a, *emulator_cmd), cwd=ROOT,
                                                  stdout=logs["emulator"],
@@ -130,17 +162,11 @@ def run_in_namespaces(out: Path, transport: str, duration: float, loss: float = 
                 steady = {role: rules.enter_context(netns.drop_rule(ns, loss))
                           for role, ns in (("emulator", ns_a), ("controller", ns_b)) if loss}
                 if burst is not None:
-                    time.sleep(max(0.0, t0 + burst[0] - time.monotonic()))
-                    adding = time.monotonic_ns()
-                    with netns.drop_rule(ns_a, 1.0) as rule:
-                        added = time.monotonic_ns()
-                        time.sleep(burst[1])
-                        dropped["burst"] = rule.dropped()
-                        removing = time.monotonic_ns()
-                    burst_ns = (adding, added, removing, time.monotonic_ns())
+                    burst_ns, dropped["burst"], queues = _blackout(
+                        ns_a, t0 + burst[0], burst[1], PORT if watch else None)
                 if steady:
                     time.sleep(max(0.0, t0 + duration - LOSSLESS_END_S - time.monotonic()))
-                    dropped.update({role: rule.dropped() for role, rule in steady.items()})
+            dropped.update({role: rule.dropped() for role, rule in steady.items()})
             # the emulator ends by itself after `duration` of plant time; bounded waits
             procs["emulator"].wait(duration + START_TIMEOUT_S)
             procs["controller"].wait(GRACE_S)  # it stops on the emulator's stop event
@@ -161,7 +187,8 @@ def run_in_namespaces(out: Path, transport: str, duration: float, loss: float = 
         events=events, burst_ns=burst_ns, dropped=dropped, udp=udp, veth=veth,
         trajectory=np.load(out / "emulator-trajectory.npy"),
         wall_s=time.monotonic() - started,
-        logs={role: (out / f"{role}.log").read_text() for role in ("emulator", "controller")})
+        logs={role: (out / f"{role}.log").read_text() for role in ("emulator", "controller")},
+        send_queues=queues)
 
 
 def control_holds_ms(run: NetRun, after_s: float = 2.0) -> np.ndarray:
@@ -359,11 +386,15 @@ def test_watchdog_trips_in_a_loss_burst_and_control_resumes(tmp_path: Path) -> N
           f"{(clear - removing) / 1e6:.1f} ms after its removal began (which took "
           f"{(removed - removing) / 1e6:.1f} ms); trips {len(trips)}")
     assert removing <= clear <= removed + 20e6 + 90e6
-    # the controls the rule dropped (read ~10 ms before its removal, hence +1) are the gaps;
-    # measurements were lost only to a full socket buffer, if the controller fell behind
-    assert 0 <= kernel_losses(run, "emulator", "burst") - figures["ctrl"]["gaps"] + 1 <= TAIL
+    # the controls the rule dropped are the gaps; measurements were lost only to a full
+    # socket buffer, if the controller fell behind
+    assert 0 <= kernel_losses(run, "emulator", "burst") - figures["ctrl"]["gaps"] <= TAIL
     assert 0 <= kernel_losses(run, "controller") - figures["meas"]["gaps"] <= TAIL
-    assert abs(run.dropped["burst"] - BURST_S / 0.02) <= 3
+    # it dropped the controls of its whole life (50 Hz, and a keep-alive or two): in place
+    # at least from `added` to `removing`, at most from `adding` to `removed` (adding and
+    # removing it took 10 ms each when idle, up to 1.8 and 2.5 s with a CPU hog per core)
+    life_ms = ((removing - added) / 1e6, (removed - adding) / 1e6)
+    assert life_ms[0] / 20 - 3 <= run.dropped["burst"] <= life_ms[1] / 20 + 3, life_ms
     # the trajectory: u was the add-on's until the trip, exactly 0 until the clear, then the
     # add-on's again (new values in most periods of the 2 s after the clear: >= 50 %, as
     # a loaded machine can stall the controller for a few periods)
@@ -375,3 +406,44 @@ def test_watchdog_trips_in_a_loss_burst_and_control_resumes(tmp_path: Path) -> N
     assert np.all(u[k_trip:k_clear] == 0)
     after = u[k_clear : k_clear + 2000]
     assert np.count_nonzero(np.diff(after)) >= 0.5 * 2000 / 20
+
+
+def test_tcp_blackout_blocks_no_put(tmp_path: Path) -> None:
+    """The 0.5 s blackout over TCP: the emulator's socket gets no acknowledgement, so its
+    send queue grows until the first retransmission after the blackout is acknowledged. The
+    low-latency transport writes the socket inside put(), which waits only while the queue
+    fills the socket's buffer: autotuned (69 kB) it was full 65-85 ms in and put() then held
+    the paced loop for 0.57-0.62 s. With the sessions' send buffer the queue never fills, so
+    no put waits on the link at all. Checked on the kernel's accounting, not on a clock:
+    this VM stalls a put for more than a step by itself (0.3-6 times a second outside any
+    blackout, for up to 8 ms), and a step for up to 93 ms with a CPU hog on each core."""
+    from bridge.session import SEND_BUFFER_BYTES
+
+    wmem_max = int(Path("/proc/sys/net/core/wmem_max").read_text())
+    if wmem_max < SEND_BUFFER_BYTES:  # the kernel grants at most twice wmem_max
+        pytest.skip(f"net.core.wmem_max is {wmem_max}: the links' send buffer is capped below "
+                    f"a blackout's worth (sysctl -w net.core.wmem_max={SEND_BUFFER_BYTES})")
+    run = run_in_namespaces(tmp_path, "tcp", DURATION_S, burst=(BURST_AT_S, BURST_S),
+                            watch=True)
+    figures = report("tcp blackout", run, tmp_path)
+    assert_completed(run, DURATION_S)
+    assert_accounted(run)
+    assert figures["meas"]["gaps"] == 0 and figures["ctrl"]["gaps"] == 0  # TCP loses none
+    _adding, added, _removing, stopped = run.burst_ns
+    queues = run.send_queues
+    fullest = max(queues, key=lambda q: q.queued)
+    # the readings span the whole outage: one before the rule, and one after the first
+    # acknowledgement that followed it emptied the queue
+    assert queues[0].at_ns < added
+    assert any(q.at_ns > stopped and q.queued < fullest.queued / 2 for q in queues)
+    # nothing leaves the queue while nothing is acknowledged: it only grows, at most at the
+    # fastest rate seen between two readings, so between readings it filled no further
+    # than that rate times the longest gap
+    pairs = list(itertools.pairwise(queues))
+    rate = max((b.queued - a.queued) / (b.at_ns - a.at_ns) for a, b in pairs)
+    unseen = rate * max(b.at_ns - a.at_ns for a, b in pairs)
+    longest_step_ms = run.emulator["timing"]["compute"]["max_us"] / 1e3
+    print(f"tcp blackout: send queue at most {fullest.queued} of {fullest.buffer} B "
+          f"{(fullest.at_ns - added) / 1e6:.0f} ms after the rule (+ up to {unseen:.0f} B "
+          f"unseen); longest step {longest_step_ms:.2f} ms")
+    assert fullest.queued + unseen < fullest.buffer

@@ -624,3 +624,16 @@ def test_a_default_realtime_run_cannot_be_hijacked_and_insecure_still_runs(tmp_p
     # without authentication anyone could link, see the measurements and answer them (the
     # rogue that offers a password refuses an acceptor without authentication itself)
     assert insecure["exit"] == 0 and insecure["links"] == [1, 0] and insecure["answered"] > 0
+
+
+def test_tls_settings_keep_the_links_send_buffer(credentials, pki):
+    """TLS goes in key by key: one object would reset the link's send buffer, and a TCP
+    blackout would block put() again (bridge.session.SEND_BUFFER_BYTES)."""
+    from bridge.session import SEND_BUFFER_BYTES
+
+    security = Security("controller", PREFIX, credentials, pki["good"]["controller"])
+    config = SessionOptions(connect=("tls/127.0.0.1:7447",)).config()
+    for key, value in security.zenoh_keys(None).items():
+        config.insert_json5(key, json.dumps(value))
+    assert json.loads(config.get_json("transport/link/tls/so_sndbuf")) == SEND_BUFFER_BYTES
+    assert json.loads(config.get_json("transport/link/tls/enable_mtls")) is True

@@ -64,8 +64,7 @@ def child_commands(scenario: str, duration: float, out: Path, mode: str, run_id:
     prefix = f"upfc-hil/{run_id}"
     endpoint = f"{scheme}/127.0.0.1:{port}"
     base = [sys.executable, "-m", "tools.cli"]
-    both = ["--prefix", prefix, "--run-id", run_id, "--mode", mode,
-            "--wait-peer", f"{WAIT_PEER_S:g}"]  # before the extra flags: a given one wins
+    both = ["--prefix", prefix, "--run-id", run_id, "--mode", mode]
     emulator = [*base, "emulator", "--scenario", scenario, "--duration", str(duration),
                 "--out", str(out), *both, "--listen", endpoint, *extra_emulator]
     controller = [*base, "controller", "--out", str(out), *both, "--connect", endpoint,
@@ -124,9 +123,10 @@ def _supervise(scenario: str, duration: float, out: Path, mode: str, extra_emula
                env: dict[str, str]) -> int:
     out.mkdir(parents=True, exist_ok=True)
     run_id = uuid.uuid4().hex[:12]
+    wait = ["--wait-peer", f"{WAIT_PEER_S:g}"]  # before the extra flags: a given one wins
     emulator_cmd, controller_cmd = child_commands(
-        scenario, duration, out, mode, run_id, free_port(), extra_emulator, extra_controller,
-        scheme)
+        scenario, duration, out, mode, run_id, free_port(), [*wait, *extra_emulator],
+        [*wait, *extra_controller], scheme)
     logs = {role: (out / f"{role}.log").open("w") if quiet else None for role in ROLES}
     procs = {"emulator": subprocess.Popen(emulator_cmd, stdout=logs["emulator"],
                                           stderr=subprocess.STDOUT if quiet else None,

@@ -8,14 +8,18 @@ with a random statistic match, on the receiver's INPUT chain (a drop on OUTPUT m
 Only what this module created is touched: the namespaces are named after the prefix, this
 process's PID and a counter; the veth is created inside the first namespace with its peer
 moved straight into the second (it never appears among the host's interfaces); rules live in
-those namespaces' own tables and go with them. Everything is removed in ``finally``.
+those namespaces' own tables and go with them. Everything is removed in ``finally``. For TCP
+links, the send queues of a namespace's sockets can be read (``watch_send_queues``).
 """
 
 import itertools
 import json
 import os
+import re
 import shutil
 import subprocess
+import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -130,27 +134,34 @@ def veth_counters(ns: str) -> dict[str, int]:
             for key in ("packets", "dropped", "errors")}
 
 
-@dataclass(frozen=True)
 class DropRule:
     """A rule made by ``drop_rule``: where it lives, and its packet counter."""
 
-    ns: str
-    tool: str
-    tag: str
-    chain: str
+    def __init__(self, ns: str, tool: str, tag: str) -> None:
+        self.ns = ns
+        self.tool = tool
+        self.tag = tag
+        self.final: int | None = None
+        """The count once the rule can no longer match (set on removal)."""
+        self.stopped_ns: int | None = None
+        """Monotonic ns when it stopped matching (on removal)."""
 
     def dropped(self) -> int:
-        """Packets this rule has dropped so far (the kernel's own count: ground truth for what
-        was lost on the wire)."""
+        """Packets this rule has dropped (the kernel's own count: ground truth for what was
+        lost on the wire): so far while it is in place, all of them once it is removed. Read
+        in place, the count misses what the rule drops until its removal takes effect (a
+        command or two later: at 1 kHz and 1 % loss, one frame in ~1 of 9 runs)."""
+        if self.final is not None:
+            return self.final
         if self.tool == "iptables":
-            done = _run(*in_ns(self.ns, "iptables", "-w", "5", "-L", self.chain, "-n", "-v",
+            # the chain's one rule: header lines first, the packet count in its first column
+            done = _run(*in_ns(self.ns, "iptables", "-w", "5", "-L", self.tag, "-n", "-v",
                                "-x"))
-            rows = [line.split() for line in done.stdout.splitlines() if self.tag in line]
+            rows = [line.split() for line in done.stdout.splitlines()[2:] if line.strip()]
         else:
-            done = _run(*in_ns(self.ns, "nft", "list", "table", "inet", self.tag))
-            rows = [line.split()[line.split().index("packets") :] for line in
-                    done.stdout.splitlines() if "packets" in line]
-            rows = [row[1:] for row in rows]
+            done = _run(*in_ns(self.ns, "nft", "list", "counter", "inet", self.tag, "lost"))
+            rows = [line.split()[1:] for line in done.stdout.splitlines()
+                    if line.split()[:1] == ["packets"]]
         if len(rows) != 1:
             raise RuntimeError(f"rule {self.tag} not found in namespace {self.ns}")
         return int(rows[0][0])
@@ -161,36 +172,103 @@ def drop_rule(ns: str, probability: float, direction: str = "INPUT") -> Iterator
     """Drop each packet crossing the namespace's veth with ``probability`` while inside.
 
     ``direction`` INPUT (received: loss on the wire as the receiver sees it) or OUTPUT.
-    Added first in the chain, removed on the way out; yields the rule (``.dropped()``)."""
+    Yields the rule (``.dropped()``). Its counter outlives what sends packets to it
+    (iptables: a chain of its own, jumped to first from the built-in one; nft: a named
+    counter in a table of its own), so that on the way out the jump (nft: the rule) goes
+    first, the final count is read once nothing can reach the counter, then the rest goes."""
     if not 0.0 <= probability <= 1.0:
         raise ValueError(f"probability must be within [0, 1], got {probability}")
     if direction not in ("INPUT", "OUTPUT"):
         raise ValueError(f"direction must be INPUT or OUTPUT, got {direction!r}")
     dev = _veth_of(ns)
     tool = _firewall()
-    tag = f"upfc_loss_{os.getpid()}_{next(_RULE_COUNTER)}"
-    if tool == "iptables":
-        spec = [direction, "-i" if direction == "INPUT" else "-o", dev, "-m", "statistic",
-                "--mode", "random", "--probability", f"{probability:.6f}", "-m", "comment",
-                "--comment", tag, "-j", "DROP"]
-        _run(*in_ns(ns, "iptables", "-w", "5", "-I", *spec))
-        try:
-            yield DropRule(ns, tool, tag, direction)
-        finally:
-            _run(*in_ns(ns, "iptables", "-w", "5", "-D", *spec), check=False)
-        return
-    if tool != "nft":
+    if tool is None:
         raise RuntimeError("neither iptables nor nft is installed")
+    # an iptables chain name has at most 28 characters
+    tag = f"upfc_loss_{os.getpid()}_{next(_RULE_COUNTER)}"
+    rule = DropRule(ns, tool, tag)
+    if tool == "iptables":
+        ipt = in_ns(ns, "iptables", "-w", "5")
+        hook = [direction, "-i" if direction == "INPUT" else "-o", dev, "-j", tag]
+        _run(*ipt, "-N", tag)
+        try:
+            _run(*ipt, "-A", tag, "-m", "statistic", "--mode", "random", "--probability",
+                 f"{probability:.6f}", "-j", "DROP")
+            _run(*ipt, "-I", *hook)
+            try:
+                yield rule
+            finally:
+                _run(*ipt, "-D", *hook)
+                rule.stopped_ns = time.monotonic_ns()
+                rule.final = rule.dropped()
+        finally:
+            _run(*ipt, "-F", tag, check=False)
+            _run(*ipt, "-X", tag, check=False)
+        return
     # a table of our own, in this namespace only: deleting it removes the rule
-    hook = "input" if direction == "INPUT" else "output"
+    nft_hook = "input" if direction == "INPUT" else "output"
     match = "iifname" if direction == "INPUT" else "oifname"
     # the expression iptables-nft makes of the statistic match: 31 random bits below p 2^31
     threshold = round(probability * 2**31)
     cond = "" if threshold >= 2**31 else f"meta random & {2**31 - 1} < {threshold} "
-    ruleset = (f"table inet {tag} {{\n chain c {{\n  type filter hook {hook} priority -10;\n"
-               f"  {match} \"{dev}\" {cond}counter drop\n }}\n}}\n")
+    ruleset = (f"table inet {tag} {{\n counter lost {{ }}\n chain c {{\n"
+               f"  type filter hook {nft_hook} priority -10;\n"
+               f"  {match} \"{dev}\" {cond}counter name \"lost\" drop\n }}\n}}\n")
     _run(*in_ns(ns, "nft", "-f", "-"), stdin=ruleset)
     try:
-        yield DropRule(ns, tool, tag, direction)
+        try:
+            yield rule
+        finally:
+            _run(*in_ns(ns, "nft", "flush", "chain", "inet", tag, "c"))
+            rule.stopped_ns = time.monotonic_ns()
+            rule.final = rule.dropped()
     finally:
         _run(*in_ns(ns, "nft", "delete", "table", "inet", tag), check=False)
+
+
+@dataclass(frozen=True)
+class SendQueue:
+    """A TCP socket's send side at one instant (``ss -m``): a write waits (a non-blocking
+    one fails with EAGAIN) only once ``queued`` has reached ``buffer`` (or the host is out of
+    TCP memory)."""
+
+    at_ns: int
+    """Monotonic ns, just before the reading."""
+    queued: int
+    """Bytes written and not yet acknowledged, with their overhead (sk_wmem_queued)."""
+    buffer: int
+    """The socket's send buffer (sk_sndbuf)."""
+
+
+def send_queues(ns: str, port: int) -> list[SendQueue]:
+    """The send side of each established TCP socket on local ``port`` in namespace ``ns``."""
+    now = time.monotonic_ns()
+    done = _run(*in_ns(ns, "ss", "-tmnH", "state", "established", f"( sport = :{port} )"))
+    found = []
+    for skmem in re.findall(r"skmem:\(([^)]*)\)", done.stdout):
+        fields = dict(re.findall(r"([a-z]+)(\d+)", skmem))
+        found.append(SendQueue(now, int(fields["w"]), int(fields["tb"])))
+    return found
+
+
+@contextmanager
+def watch_send_queues(ns: str, port: int, period_s: float = 0.05,
+                      limit_s: float = 60.0) -> Iterator[list[SendQueue]]:
+    """Read ``send_queues`` once, then every ``period_s`` on a thread while inside (for
+    ``limit_s`` at most); yields the list the readings are appended to."""
+    readings = send_queues(ns, port)
+    stop = threading.Event()
+
+    def watch() -> None:
+        for _ in range(round(limit_s / period_s)):
+            if stop.wait(period_s):
+                return
+            readings.extend(send_queues(ns, port))
+
+    thread = threading.Thread(target=watch, name="send-queues", daemon=True)
+    thread.start()
+    try:
+        yield readings
+    finally:
+        stop.set()
+        thread.join(TIMEOUT_S)
