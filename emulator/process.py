@@ -8,9 +8,9 @@ first instant after now (its phase kept), the steps skipped in wall time are cou
 event is published (plant time then lags wall time by the skipped steps).
 A plant that steps at the controller's own period (the SISO plant, a discrete plant at Ts)
 holds under host stalls by waiting: each sample step waits for the control answering its own
-measurement, up to ``answer_window`` (one period by default), and never catches up: a step
-that waited past the next deadline re-anchors the grid (``max_catchup`` 0), so the next
-sample again leaves the controller a whole period. A step on a stale control instead delays
+measurement, up to ``answer_window`` (the watchdog's timeout by default), and never catches
+up: a step that waited past the next deadline re-anchors the grid (``max_catchup`` 0), so the
+next sample again leaves the controller a whole period. A step on a stale control instead delays
 the loop by a sample, which the pole-shift design does not know of: under a CPU hog on each
 core, with a 5 ms window, 3 of 3 10-s runs diverged (|y| 1e24-1e26).
 Watchdog: with no valid control for ``watchdog_periods`` controller periods (armed by the
@@ -100,8 +100,8 @@ class EmulatorOptions(ProcessOptions):
     """Switch ambient excitation on (the scenario's own settings, or the defaults)."""
     ambient_seed: int | None = None
     answer_window: float | None = None
-    """How long a sample step waits for its answer (None: one period for a plant that steps
-    at the controller's period, 0 for a faster one)."""
+    """How long a sample step waits for its answer (None: the watchdog's timeout for a plant
+    that steps at the controller's period, 0 for a faster one)."""
     delay: float = 0.0
     """Added transport delay of each control (plant seconds; bridge.delay)."""
     delay_jitter: float = 0.0
@@ -249,7 +249,8 @@ class Emulator(PacedProcess[EmulatorOptions]):
         self.answered = 0
         """Sample steps whose answer came within the answer window."""
         self.unanswered = 0
-        """Sample steps that waited the whole window and stepped on the held control."""
+        """Sample steps that waited the whole window and stepped without their answer (on the
+        held control, or 0 once the watchdog tripped)."""
         self.controls_applied = 0
         self.controller_appearances = 0
         self.events_announced = 0
