@@ -4,7 +4,7 @@ Loads are constant power here; capacitors are constant susceptances inside Y, as
 published solution. Runs once per run, outside any paced loop, so it is plain numpy.
 """
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,11 +45,14 @@ Injection = Callable[[np.ndarray], np.ndarray]
 
 
 def solve_power_flow(net: Network, injection: Injection | None = None, tol: float = 1e-10,
-                     max_iter: int = 30) -> PowerFlowResult:
+                     max_iter: int = 30,
+                     injection_rows: Sequence[int] | None = None) -> PowerFlowResult:
     """Solve for the bus voltages; raises PowerFlowError when Newton does not converge.
 
     ``injection`` adds voltage-dependent current sources (a UPFC's converters); its part of
-    the Jacobian is taken by central differences.
+    the Jacobian is taken by central differences. ``injection_rows`` are the bus rows it
+    injects at or reads (None: every bus): its Jacobian is zero in the other columns, so they
+    are not differentiated (the same Jacobian, bit for bit, at a fraction of the calls).
     """
     Y = admittance_matrix(net)
     n = len(net.buses)
@@ -91,7 +94,7 @@ def solve_power_flow(net: Network, injection: Injection | None = None, tol: floa
             + np.conj(np.diag(current)) @ np.diag(V / np.abs(V))
         dS_dVa = 1j * np.diag(V) @ np.conj(np.diag(current) - Y @ np.diag(V))
         if injection is not None:
-            d_va, d_vm = _injection_jacobian(injection, vm, va)
+            d_va, d_vm = _injection_jacobian(injection, vm, va, injection_rows)
             dS_dVa = dS_dVa + d_va
             dS_dVm = dS_dVm + d_vm
         J = np.block([
@@ -121,8 +124,10 @@ def _injected(injection: Injection | None, V: np.ndarray) -> np.ndarray:
     return np.zeros_like(V) if injection is None else injection(V)
 
 
-def _injection_jacobian(injection: Injection, vm: np.ndarray, va: np.ndarray):
-    """d/d(va, vm) of -V conj(I_inj(V)) (the injection's share of the mismatch)."""
+def _injection_jacobian(injection: Injection, vm: np.ndarray, va: np.ndarray,
+                        rows: Sequence[int] | None = None):
+    """d/d(va, vm) of -V conj(I_inj(V)) (the injection's share of the mismatch), in the
+    columns of ``rows`` (None: all)."""
     n = vm.size
     d_va = np.zeros((n, n), dtype=complex)
     d_vm = np.zeros((n, n), dtype=complex)
@@ -132,7 +137,7 @@ def _injection_jacobian(injection: Injection, vm: np.ndarray, va: np.ndarray):
         V = m * np.exp(1j * a)
         return -V * np.conj(injection(V))
 
-    for j in range(n):
+    for j in range(n) if rows is None else rows:
         step = np.zeros(n)
         step[j] = h
         d_va[:, j] = (s_inj(vm, va + step) - s_inj(vm, va - step)) / (2 * h)

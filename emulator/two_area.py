@@ -190,7 +190,8 @@ def operating_point(condition: Condition, upfc: UpfcModel) -> tuple[PowerFlowRes
     for _ in range(30):
         try:
             net = kundur_network(condition.tie_km, x_series=upfc.x_se, area1_mw=area1[-1])
-            pf = solve_power_flow(net, injection=_upfc_injection(net, upfc, p_shunt))
+            pf = solve_power_flow(net, injection=_upfc_injection(net, upfc, p_shunt),
+                                  injection_rows=(net.index(7), net.index(SERIES_NODE)))
         except (PowerFlowError, NetworkDataError) as exc:
             raise PowerFlowError(
                 f"condition {condition.name} (P78 = {condition.p78_mw} MW over "
