@@ -150,6 +150,13 @@ def _event(spec: dict, k: int, duration: float) -> Event:
     raise ScenarioError(f"{where}: field 'kind' must be 'fault' or 'open', got {kind!r}")
 
 
+def disturbance_event(letter: str, start_s: float) -> Event:
+    """Table I's disturbance ``letter`` (``DISTURBANCES``) starting at ``start_s``."""
+    if letter not in DISTURBANCES:
+        raise ScenarioError(f"unknown disturbance {letter!r} (known: {', '.join(DISTURBANCES)})")
+    return _event({**DISTURBANCES[letter], "start_s": start_s}, 0, float("inf"))
+
+
 def parse_scenario(spec: dict) -> Scenario:
     """A scenario from its JSON form, every field checked."""
     if not isinstance(spec, dict):

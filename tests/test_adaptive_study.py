@@ -10,20 +10,20 @@ import pytest
 
 from tools.studies.adaptive import (
     AdaptiveStudy,
-    _window_rms,
     assess,
     case_table,
     growing,
     run_study,
+    window_rms,
 )
 
 
-def test_window_rms_takes_the_mean_of_the_last_five_seconds_as_the_level():
+def testwindow_rms_takes_the_mean_of_the_last_five_seconds_as_the_level():
     t = np.arange(0.0, 30.0, 1e-3)
     x = 300.0 + np.where(t < 10.0, 0.0, 10.0 * np.sin(2 * np.pi * 0.4 * t))  # 2 cycles in 5 s
     # a pure sine of amplitude 10 around its own level: RMS 10 / sqrt(2)
-    assert _window_rms(t, x, 10.0, 20.0) == pytest.approx(10.0 / math.sqrt(2.0), rel=1e-3)
-    assert _window_rms(t, x + 50.0, 10.0, 20.0) == pytest.approx(_window_rms(t, x, 10.0, 20.0))
+    assert window_rms(t, x, 10.0, 20.0) == pytest.approx(10.0 / math.sqrt(2.0), rel=1e-3)
+    assert window_rms(t, x + 50.0, 10.0, 20.0) == pytest.approx(window_rms(t, x, 10.0, 20.0))
 
 
 def test_growing_oscillation_by_its_definition():

@@ -23,26 +23,25 @@ import copy
 import csv
 import json
 import math
-import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, replace
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from bridge.wire import LAYOUT_TWO_AREA, SAMPLE_TIME_S
+from bridge.wire import LAYOUT_TWO_AREA
 from controller.addon import SelfTuningAddon
 from controller.profiles import make_addon, warm_model
 from emulator.ambient import Ambient
 from emulator.modes import jacobian
 from emulator.power_flow import PowerFlowError
-from emulator.scenarios import DISTURBANCES, Event, parse_scenario
+from emulator.scenarios import DISTURBANCES, Event, disturbance_event, parse_scenario
 from emulator.two_area import Condition, TwoAreaPlant
 from tools.analysis.figures import pyplot
 from tools.analysis.ringdown import RingdownError, analyse, dominant_mode
+from tools.drivers.stepping import Recorder, advance, study_addon
+from tools.studies.engine import Engine
 
 SETTINGS = ("pi", "pi+st-fixed", "pi+st", "pi+st-warm", "oracle")
 OPEN_CASE = "open+"
@@ -83,7 +82,7 @@ class AdaptiveStudy:
         return SelfTuningAddon(**dict(self.addon)).config.commission_s
 
 
-def _window_rms(t: np.ndarray, p78: np.ndarray, start: float, length: float) -> float:
+def window_rms(t: np.ndarray, p78: np.ndarray, start: float, length: float) -> float:
     """RMS over [start, start + length] of P78 less its mean over the window's last 5 s."""
     m = (t >= start) & (t <= start + length)
     x = p78[m]
@@ -108,61 +107,11 @@ def growing(t: np.ndarray, p78: np.ndarray, start: float, length: float = 60.0) 
     return bool(last > 1.2 * before + 0.1)
 
 
-class _Recorder:
-    """Per step: P78 (pu), the add-on input that reached the plant, the G1 - G3 rotor angle."""
-
-    def __init__(self, n: int, dt: float, t0: float) -> None:
-        self.t = t0 + dt * np.arange(n)
-        self.data = np.full((n, 3), np.nan)
-        self.n = 0
-
-    @property
-    def p78(self) -> np.ndarray:
-        """MW."""
-        return 100.0 * self.data[:, 0]
-
-    @property
-    def u(self) -> np.ndarray:
-        return self.data[:, 1]
-
-
-def _advance(plant: TwoAreaPlant, ctl, until_s: float, rec: _Recorder) -> bool:
-    """Step plant and add-on to ``until_s``; False when synchronism was lost (the two areas'
-    machines 180 degrees apart from where they started; the run stops)."""
-    every = round(SAMPLE_TIME_S / plant.dt)
-    k = round(plant.time / plant.dt)
-    k_end = round(until_s / plant.dt)
-    reference = rec.data[0, 2] if rec.n else None
-    while k < k_end:
-        if ctl is not None and k % every == 0:
-            plant.u = ctl.step(*plant.controller_inputs())
-        n = min(k_end - k, every - k % every)
-        plant.run(n, rec.data, rec.n)
-        chunk = rec.data[rec.n : rec.n + n]
-        reference = chunk[0, 2] if reference is None else reference
-        rec.n += n
-        k += n
-        if not (np.all(np.abs(chunk[:, 2] - reference) < math.pi)
-                and np.all(np.isfinite(chunk[:, 0]))):
-            return False
-    return True
-
-
 def _controller(setting: str, condition: Condition, models: dict, addon: dict):
-    if setting == "pi":
-        return None
-    if setting == "pi+st-warm":
-        return make_addon(LAYOUT_TWO_AREA, "pi+st", addon, model=models["warm"])
     if setting == "oracle":
         return make_addon(LAYOUT_TWO_AREA, "pi+st", {**addon, "probe": False},
                           model=models["oracle"][condition.name])
-    return make_addon(LAYOUT_TWO_AREA, setting, addon if setting == "pi+st" else None)
-
-
-def _event(letter: str, start_s: float) -> Event:
-    spec = {"name": "e", "condition": "II", "duration_s": start_s + 100.0,
-            "events": [{**DISTURBANCES[letter], "start_s": start_s}]}
-    return parse_scenario(spec).events[0]
+    return study_addon(setting, addon, models["warm"])
 
 
 def _open_line(start_s: float) -> Event:
@@ -197,11 +146,11 @@ def run_task(task: Task, models: dict) -> list[dict]:
     started = time.perf_counter()
     if task.open_line:
         opening = t0 + s.open_after_s
-        fault = _event(s.second_fault, opening + s.second_fault_after_s)
+        fault = disturbance_event(s.second_fault, opening + s.second_fault_after_s)
         plant.schedule((_open_line(opening), fault))
         end = fault.end_s + s.window_delay_s + s.window_s
-        rec = _Recorder(round(end / s.dt) + 1, s.dt, 0.0)
-        ok = _advance(plant, ctl, end, rec)
+        rec = Recorder(round(end / s.dt) + 1, s.dt, 0.0)
+        ok = advance(plant, ctl, end, rec)
         row = _branch_row(base, f"{OPEN_CASE}{s.second_fault}", s.open_after_s, rec, fault,
                           ok, s, ctl)
         row["quiet_std_mw"] = float(np.std(rec.p78[(rec.t >= 1.0) & (rec.t < opening)
@@ -209,11 +158,11 @@ def run_task(task: Task, models: dict) -> list[dict]:
         row["wall_s"] = time.perf_counter() - started
         return [row]
     longest = max(s.quiet_s)
-    rec = _Recorder(round((t0 + longest) / s.dt) + 1, s.dt, 0.0)
+    rec = Recorder(round((t0 + longest) / s.dt) + 1, s.dt, 0.0)
     snapshots = {}
     alive = True
     for q in sorted(s.quiet_s):
-        alive = alive and _advance(plant, ctl, t0 + q, rec)
+        alive = alive and advance(plant, ctl, t0 + q, rec)
         snapshots[q] = (plant.snapshot(), copy.deepcopy(ctl))
     quiet = {"growing": growing(rec.t[: rec.n], rec.p78[: rec.n], t0, longest)
              if alive else True, "quiet_alive": alive}
@@ -224,13 +173,13 @@ def run_task(task: Task, models: dict) -> list[dict]:
         for letter in s.disturbances:
             state, ctl_state = snapshots[q]
             branch_plant.restore(state)
-            event = _event(letter, t0 + q)
+            event = disturbance_event(letter, t0 + q)
             branch_plant.schedule((event,))
             branch_ctl = copy.deepcopy(ctl_state)
             end = event.end_s + s.window_delay_s + s.window_s
-            brec = _Recorder(round((end - branch_plant.time) / s.dt) + 2, s.dt,
+            brec = Recorder(round((end - branch_plant.time) / s.dt) + 2, s.dt,
                              branch_plant.time)
-            ok = _advance(branch_plant, branch_ctl, end, brec)
+            ok = advance(branch_plant, branch_ctl, end, brec)
             row = _branch_row(base, letter, q, brec, event, ok, s, branch_ctl)
             rows.append({**row, "quiet_std_mw": std, **quiet})
     for row in rows:
@@ -238,7 +187,7 @@ def run_task(task: Task, models: dict) -> list[dict]:
     return rows
 
 
-def _branch_row(base: dict, disturbance: str, q: float, rec: _Recorder, event: Event,
+def _branch_row(base: dict, disturbance: str, q: float, rec: Recorder, event: Event,
                 ok: bool, s: AdaptiveStudy, ctl) -> dict:
     t = rec.t[: rec.n]
     p78 = rec.p78[: rec.n]
@@ -246,7 +195,7 @@ def _branch_row(base: dict, disturbance: str, q: float, rec: _Recorder, event: E
     row = {**base, "disturbance": disturbance, "quiet_s": q, "synchronous": ok,
            "rms_mw": None, "damping_ratio": None, "saturated": None}
     if ok:
-        row["rms_mw"] = _window_rms(t, p78, start, s.window_s)
+        row["rms_mw"] = window_rms(t, p78, start, s.window_s)
         row["damping_ratio"] = _damping(t, p78, start, start + s.window_s)
         late = t >= event.end_s + 5.0
         row["saturated"] = float(np.mean(np.abs(rec.u[: rec.n][late]) >= SATURATED))
@@ -289,36 +238,52 @@ def oracle_model(condition: Condition, dt: float = 1e-3, probe_s: float = 60.0,
                                     "probe_amplitude": 0.05})
     plant = TwoAreaPlant(condition, "pi+st", dt)
     plant.reset()
-    _advance(plant, identifier, probe_s + 0.1, _Recorder(round(probe_s / dt) + 200, dt, 0.0))
+    advance(plant, identifier, probe_s + 0.1, Recorder(round(probe_s / dt) + 200, dt, 0.0))
     return identifier.model()
 
 
+def _oracle_worker(args: tuple[Condition, float, dict]) -> dict:
+    condition, dt, addon = args
+    return oracle_model(condition, dt, addon=addon)
+
+
 def run_study(out: Path, study: AdaptiveStudy = AdaptiveStudy(), workers: int | None = None,
-              progress: bool = True) -> dict:
-    """Run the study into ``out``: adaptive.{json,csv,md} and figures/."""
+              progress: bool = True, scheduler: str | None = None) -> dict:
+    """Run the study into ``out``: adaptive.{json,csv,md} and figures/ (on the embedded
+    cluster of ``workers`` processes, or the Dask cluster at ``scheduler``)."""
     started = time.perf_counter()
     found, skipped, growth = conditions(study)
     models = {"warm": warm_model(), "oracle": {}}
-    if "oracle" in study.settings:
-        models["oracle"] = {c.name: oracle_model(c, study.dt, addon=dict(study.addon))
-                            for c in found}
     tasks = [Task(c, seed, setting, study, open_line) for c in found for seed in study.seeds
              for setting in study.settings
              for open_line in ((False, True) if study.open_line else (False,))]
     # the longest tasks first, so that the workers finish together
     tasks.sort(key=lambda t: (t.open_line, t.setting == "pi"))
-    rows = _run_tasks(tasks, models, workers, progress)
+    with Engine(workers, scheduler, progress) as engine:
+        n_workers = engine.n_workers
+        if "oracle" in study.settings:
+            fitted = engine.map(_oracle_worker, [(c, study.dt, dict(study.addon))
+                                                 for c in found],
+                                f"{len(found)} oracle commissionings")
+            models["oracle"] = {c.name: model for c, model in zip(found, fitted, strict=True)}
+        rows = [row for rows in engine.map(_worker, [(task, models) for task in tasks],
+                                           f"{len(tasks)} runs")
+                for row in rows]
+        rows.sort(key=lambda r: (r["p78_mw"], r["tie_km"], r["disturbance"], r["quiet_s"],
+                                 r["seed"], SETTINGS.index(r["setting"])))
+        warm = None if study.warm_start_seeds is None else warm_start(
+            engine, study.warm_start_seeds)
     unstable = [(c.p78_mw, c.tie_km) for c in found if growth[c.name] > PI_UNSTABLE]
     summary = assess(rows, study)
     summary["excluding_pi_unstable"] = assess(
         [r for r in rows if (r["p78_mw"], r["tie_km"]) not in unstable], study)
     summary["excluding_pi_unstable"].pop("cases_table")
-    if study.warm_start_seeds is not None:
-        summary["warm_start"] = warm_start(workers, study.warm_start_seeds)
+    if warm is not None:
+        summary["warm_start"] = warm
     meta = {"study": asdict(study), "conditions": [asdict(c) for c in found],
             "pi_growth_per_s": growth, "pi_unstable": unstable,
             "skipped": skipped, "wall_s": time.perf_counter() - started,
-            "runs": len(rows), "workers": workers or os.cpu_count()}
+            "runs": len(rows), "workers": n_workers}
     out.mkdir(parents=True, exist_ok=True)
     table = summary.pop("cases_table")
     (out / "adaptive.json").write_text(json.dumps({"meta": meta, "summary": summary,
@@ -328,24 +293,6 @@ def run_study(out: Path, study: AdaptiveStudy = AdaptiveStudy(), workers: int | 
     (out / "adaptive.md").write_text(markdown(summary, meta, table))
     figures = write_figures(out, rows, summary, study)
     return {"summary": summary, "meta": meta, "figures": figures}
-
-
-def _run_tasks(tasks: list[Task], models: dict, workers: int | None,
-               progress: bool) -> list[dict]:
-    from rich.progress import Progress
-
-    workers = max(1, min(workers or os.cpu_count() or 1, len(tasks)))
-    rows: list[dict] = []
-    with Progress(disable=not progress) as bar, ProcessPoolExecutor(
-            max_workers=workers, mp_context=get_context("spawn")) as pool:
-        job = bar.add_task(f"{len(tasks)} runs on {workers} workers", total=len(tasks))
-        futures = [pool.submit(_worker, (task, models)) for task in tasks]
-        for future in as_completed(futures):
-            rows.extend(future.result())
-            bar.advance(job)
-    rows.sort(key=lambda r: (r["p78_mw"], r["tie_km"], r["disturbance"], r["quiet_s"],
-                             r["seed"], SETTINGS.index(r["setting"])))
-    return rows
 
 
 def _median(values: list) -> float | None:
@@ -594,24 +541,22 @@ def _warm_run(args: tuple[float, int | None, str, dict]) -> dict:
     plant.reset()
     ctl = None if setting == "pi" else make_addon(LAYOUT_TWO_AREA, "pi+st",
                                                   model=models["warm"])
-    rec = _Recorder(round(scenario.duration_s / plant.dt) + 1, plant.dt, 0.0)
-    ok = _advance(plant, ctl, scenario.duration_s - 0.005, rec)
+    rec = Recorder(round(scenario.duration_s / plant.dt) + 1, plant.dt, 0.0)
+    ok = advance(plant, ctl, scenario.duration_s - 0.005, rec)
     start = scenario.events[0].end_s + 0.5
     return {"fault_s": fault_s, "seed": seed, "setting": setting, "synchronous": ok,
-            "rms_mw": _window_rms(rec.t[: rec.n], rec.p78[: rec.n], start, 20.0) if ok
+            "rms_mw": window_rms(rec.t[: rec.n], rec.p78[: rec.n], start, 20.0) if ok
             else None}
 
 
-def warm_start(workers: int | None = None, seeds: tuple[int, ...] = (1, 2, 3)) -> dict:
+def warm_start(engine: Engine, seeds: tuple[int, ...] = (1, 2, 3)) -> dict:
     """pi+st started warm (the packaged condition-II commissioning) on I-A with the fault at
     1, 5, 20 and 60 s, without ambient excitation (the paper's run) and with it (median over
     ``seeds``): the RMS ratio to pi must not depend on how long the add-on waited."""
     models = {"warm": warm_model()}
     jobs = [(f, seed, setting, models) for f in WARM_FAULT_S for seed in (None, *seeds)
             for setting in ("pi", "pi+st")]
-    with ProcessPoolExecutor(max_workers=workers or os.cpu_count(),
-                             mp_context=get_context("spawn")) as pool:
-        rows = list(pool.map(_warm_run, jobs))
+    rows = engine.map(_warm_run, jobs, f"{len(jobs)} warm-start runs")
     by = {(r["fault_s"], r["seed"], r["setting"]): r["rms_mw"] for r in rows}
     ratios: dict[str, dict[float, float]] = {"no ambient": {}, "ambient": {}}
     for f in WARM_FAULT_S:

@@ -17,7 +17,8 @@ DELAY_PATHS = ("control", "measurement")
 def delay_margin(out: Path, scenario: str = "I-A",
                  delays: Sequence[float] | np.ndarray | None = None,
                  duration_s: float = DEFAULT_DURATION_S, workers: int | None = None,
-                 progress: bool = True, path: str = "control") -> dict:
+                 progress: bool = True, path: str = "control",
+                 scheduler: str | None = None) -> dict:
     """The add-on's delay margin: the largest added control delay up to which pi+st still
     damps the inter-area mode better than pi (by more than ORDER_MARGIN) at every delay tried.
     The paper's "communication delays" future work; writes delay-margin.{json,md,png}."""
@@ -33,7 +34,7 @@ def delay_margin(out: Path, scenario: str = "I-A",
         StudyRun(scenario, "pi+st", f"pi+st@{d:g}", duration_s, warm=True,
                  delay_s=d if control else 0.0, meas_delay_s=0.0 if control else d)
         for d in delays]
-    rows = run_all(runs, workers, progress)
+    rows = run_all(runs, workers, progress, scheduler)
     pi = rows[0]["damping_ratio"]
     by_delay = [{"delay_s": d, **{k: r[k] for k in ("freq_hz", "damping_ratio", "p78_rms_mw",
                                                     "completed", "note")}}

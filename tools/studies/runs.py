@@ -1,13 +1,10 @@
 """Batch runs of the studies: one picklable run description, its Table II row (the
-inter-area mode of P78 by the matrix pencil over a window after the disturbance), and a
-process pool across the cores."""
+inter-area mode of P78 by the matrix pencil over a window after the disturbance), run on the
+study engine (Dask: the cores, or a cluster)."""
 
 import csv
-import os
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, fields
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +14,7 @@ from emulator.scenarios import Scenario, load_scenario
 from emulator.two_area import UpfcModel
 from tools.analysis.ringdown import RingdownError, analyse, dominant_mode
 from tools.drivers.batch import SimulationResult, make_plant, simulate, write_outputs
+from tools.studies.engine import run_on_engine
 
 INTER_AREA_BAND_HZ = (0.2, 0.8)
 """Where the inter-area mode lies in every condition (paper: 0.43-0.58 Hz; ours 0.43-0.48)."""
@@ -116,20 +114,10 @@ def inter_area_row(run: StudyRun, scenario: Scenario, result: SimulationResult) 
 
 
 def run_all(runs: Sequence[StudyRun], workers: int | None = None,
-            progress: bool = True) -> list[dict]:
-    """Rows of ``runs`` in order, computed in worker processes across the cores."""
-    workers = max(1, min(workers or os.cpu_count() or 1, len(runs)))
-    rows: dict[int, dict] = {}
-    from rich.progress import Progress
-
-    with Progress(disable=not progress, transient=False) as bar, ProcessPoolExecutor(
-            max_workers=workers, mp_context=get_context("spawn")) as pool:
-        task = bar.add_task(f"{len(runs)} batch runs on {workers} workers", total=len(runs))
-        futures = {pool.submit(study_row, run): k for k, run in enumerate(runs)}
-        for future in as_completed(futures):
-            rows[futures[future]] = future.result()
-            bar.advance(task)
-    return [rows[k] for k in range(len(runs))]  # each future gave a row or raised
+            progress: bool = True, scheduler: str | None = None) -> list[dict]:
+    """Rows of ``runs`` in order, computed on the study engine (``tools.studies.engine``)."""
+    return run_on_engine(study_row, runs, f"{len(runs)} batch runs", workers, scheduler,
+                         progress)
 
 
 def write_csv(rows: list[dict], path: Path) -> None:

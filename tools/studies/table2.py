@@ -66,13 +66,15 @@ def table2_runs(out: Path | None, scenarios: Sequence[str] = TABLE_I,
 def table2(out: Path, scenarios: Sequence[str] = TABLE_I,
            duration_s: float = DEFAULT_DURATION_S, dt: float = 1e-3,
            tuned_gains: dict | None = None, st_params: dict | None = None,
-           workers: int | None = None, progress: bool = True) -> dict:
-    """Run the Table II study into ``out``: table2.{md,csv,json}, figures/, runs/."""
+           workers: int | None = None, progress: bool = True,
+           scheduler: str | None = None) -> dict:
+    """Run the Table II study into ``out``: table2.{md,csv,json}, figures/, runs/ (on the
+    embedded cluster of ``workers`` processes, or the Dask cluster at ``scheduler``)."""
     for name in scenarios:
         load_scenario(name)  # a bad name fails before any worker starts
     started = time.perf_counter()
     runs = table2_runs(out, scenarios, duration_s, dt, tuned_gains, st_params)
-    rows = run_all(runs, workers, progress)
+    rows = run_all(runs, workers, progress, scheduler)
     wall = time.perf_counter() - started
     verdict = assess(rows)
     meta = {"scenarios": list(scenarios), "duration_s": duration_s, "dt": dt,

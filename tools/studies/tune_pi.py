@@ -13,6 +13,7 @@ import numpy as np
 from emulator.scenarios import TABLE_I, load_scenario
 from emulator.two_area import UpfcModel
 from tools.drivers.batch import SimulationResult, make_plant, simulate
+from tools.studies.engine import Engine
 from tools.studies.runs import upfc_model
 
 TUNABLE_GAINS = ("kp_p", "ki_p", "kp_q", "ki_q")
@@ -29,10 +30,23 @@ def itae(result: SimulationResult, start_s: float) -> float:
     return float(np.sum((t[after] - start_s) * np.abs(p78[after] - before)) * result.dt)
 
 
+def run_itae(args: tuple[str, dict[str, float], float, float]) -> float:
+    """One objective term: the ITAE of a Table I run under pi with ``gains`` (a worker's
+    task); a run that loses synchronism scores as if it had not damped at all."""
+    name, gains, dt, duration_s = args
+    scenario = load_scenario(name)
+    plant = make_plant(scenario, "pi", dt, upfc=UpfcModel(**gains))
+    result = simulate(scenario, "pi", dt=dt, duration=duration_s, plant=plant)
+    start = min(e.start_s for e in scenario.events)
+    return itae(result, start) if result.summary["completed"] else 1e3
+
+
 def tune_pi(condition: str = "II", names: Sequence[str] = TUNABLE_GAINS,
             duration_s: float = 15.0, dt: float = 1e-3, max_evals: int = 80,
-            progress: Callable[[int, float, dict], None] | None = None) -> dict:
-    """Nelder-Mead over log10 of the series PI gains on the condition's Table I runs."""
+            progress: Callable[[int, float, dict], None] | None = None,
+            workers: int | None = None, scheduler: str | None = None) -> dict:
+    """Nelder-Mead over log10 of the series PI gains on the condition's Table I runs; each
+    evaluation's runs go to the study engine together."""
     from scipy.optimize import minimize
 
     scenarios = [load_scenario(n) for n in TABLE_I if n.partition("-")[0] == condition]
@@ -45,17 +59,12 @@ def tune_pi(condition: str = "II", names: Sequence[str] = TUNABLE_GAINS,
     default = UpfcModel()
     x0 = np.log10([getattr(default, n) for n in names])
     lo, hi = np.log10(GAIN_BOUNDS)
-    evaluations = []
+    evaluations: list[float] = []
 
     def objective(x: np.ndarray) -> float:
         gains = dict(zip(names, (10.0 ** np.clip(x, lo, hi)).tolist(), strict=True))
-        total = 0.0
-        for sc in scenarios:
-            plant = make_plant(sc, "pi", dt, upfc=UpfcModel(**gains))
-            result = simulate(sc, "pi", dt=dt, duration=duration_s, plant=plant)
-            start = min(e.start_s for e in sc.events)
-            # a run that loses synchronism scores as if it had not damped at all
-            total += itae(result, start) if result.summary["completed"] else 1e3
+        runs = [(sc.name, gains, dt, duration_s) for sc in scenarios]
+        total: float = sum(engine.map(run_itae, runs, f"evaluation {len(evaluations) + 1}"))
         total += 1e3 * float(np.sum(np.abs(x - np.clip(x, lo, hi))))
         evaluations.append(total)
         if progress:
@@ -63,10 +72,11 @@ def tune_pi(condition: str = "II", names: Sequence[str] = TUNABLE_GAINS,
         return total
 
     started = time.perf_counter()
-    initial = objective(x0)
-    best = minimize(objective, x0, method="Nelder-Mead",
-                    options={"maxfev": max_evals, "xatol": 0.01, "fatol": 1e-4,
-                             "initial_simplex": _initial_simplex(x0)})
+    with Engine(workers, scheduler, progress=False) as engine:
+        initial = objective(x0)
+        best = minimize(objective, x0, method="Nelder-Mead",
+                        options={"maxfev": max_evals, "xatol": 0.01, "fatol": 1e-4,
+                                 "initial_simplex": _initial_simplex(x0)})
     tuned = dict(zip(names, (10.0 ** np.clip(best.x, lo, hi)).tolist(), strict=True))
     return {"condition": condition, "runs": [s.name for s in scenarios],
             "objective": "sum over the runs of integral (t - t_fault) |P78 - P78(t_fault)| dt "

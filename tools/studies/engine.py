@@ -1,0 +1,204 @@
+"""Where the studies' batch runs run: Dask distributed, on an embedded LocalCluster (one
+single-threaded worker process per core) or on an existing cluster (``--scheduler``).
+
+One code path for every study (Table II, the delay margin, the adaptive study, tune-pi's
+evaluations, the sweeps): ``Engine.map`` runs a picklable function over picklable items and
+gives the results back in the items' order, with a progress bar and its ETA. Workers are
+checked before the first task: a worker with another version of this package is refused
+(its results would not be this version's), and each worker loads every numba kernel a batch
+run calls before its first task (``WarmKernels``), so no task pays for that. The numba
+cache is each worker host's own: workers inherit ``NUMBA_CACHE_DIR`` where one is set, or
+numba caches beside the installed sources on that host."""
+
+import functools
+import importlib.metadata
+import logging
+import os
+from collections.abc import Callable, Sequence
+from types import TracebackType
+from typing import Any
+
+from distributed import WorkerPlugin
+
+PACKAGE = "upfc-hil"
+
+
+class EngineError(RuntimeError):
+    """The cluster cannot run this package's tasks (unreachable, or workers of another
+    version)."""
+
+
+class VersionMismatchError(EngineError):
+    """A worker runs another version of this package than the client."""
+
+
+def package_version() -> str:
+    """This package's installed version: what a worker must match and what a sweep point's
+    identity includes."""
+    return importlib.metadata.version(PACKAGE)
+
+
+def check_version(expected: str) -> None:
+    """Raise VersionMismatchError when this process's package is not ``expected``."""
+    found = package_version()
+    if found != expected:
+        raise VersionMismatchError(
+            f"a worker has {PACKAGE} {found}, the client {expected}: install the client's "
+            f"version on every worker (pip install {PACKAGE}=={expected}) and restart them")
+
+
+def warm_kernels() -> None:
+    """Load (or compile) every kernel a batch run calls: the plant's step and run kernels,
+    its measurement, both add-on kinds."""
+    from bridge.wire import LAYOUT_TWO_AREA
+    from controller.profiles import make_addon, warm_model
+    from emulator.scenarios import CONDITIONS
+    from emulator.two_area import TwoAreaPlant
+    from tools.drivers.stepping import Recorder, advance
+
+    plant = TwoAreaPlant(CONDITIONS["II"], "pi+st", 1e-3)
+    plant.reset()
+    plant.step()
+    for variant, model in (("pi+st", warm_model()), ("pi+st-fixed", None)):
+        plant.reset()
+        advance(plant, make_addon(LAYOUT_TWO_AREA, variant, model=model), 0.05,
+                Recorder(60, plant.dt, 0.0))
+
+
+class WarmKernels(WorkerPlugin):
+    """Dask worker plugin: refuse a worker of another package version, warm its kernels."""
+
+    name = "upfc-hil-warm-kernels"
+
+    def __init__(self, version: str) -> None:
+        self.version = version
+
+    def setup(self, worker: Any) -> None:
+        check_version(self.version)
+        warm_kernels()
+
+
+def _checked(fn: Callable[[Any], Any], version: str, item: Any) -> Any:
+    """``fn(item)`` on a worker of the client's version (a worker that joined after the
+    check is refused here)."""
+    check_version(version)
+    return fn(item)
+
+
+class Engine:
+    """A Dask client on a LocalCluster of ``workers`` processes (default: one per core) or on
+    the cluster at ``scheduler``; use it as a context manager."""
+
+    def __init__(self, workers: int | None = None, scheduler: str | None = None,
+                 progress: bool = True) -> None:
+        if workers is not None and scheduler is not None:
+            raise EngineError("--workers sizes the embedded cluster; an existing cluster "
+                              "(--scheduler) has the workers it has")
+        self.workers = workers or os.cpu_count() or 1
+        self.scheduler = scheduler
+        self.progress = progress
+        self.version = package_version()
+        self._cluster: Any = None
+        self._client: Any = None
+
+    def __enter__(self) -> "Engine":
+        from distributed import Client, LocalCluster
+
+        try:
+            if self.scheduler is None:
+                self._cluster = LocalCluster(
+                    n_workers=self.workers, threads_per_worker=1, processes=True,
+                    dashboard_address=None, silence_logs=logging.CRITICAL)
+                self._client = Client(self._cluster)
+            else:
+                self._client = Client(self.scheduler, timeout="20s")
+        except OSError as exc:
+            self.close()
+            raise EngineError(f"cannot reach the Dask scheduler at {self.scheduler}: "
+                              f"{exc}") from None
+        try:
+            versions = self._client.run(package_version)
+            other = {w: v for w, v in versions.items() if v != self.version}
+            if other:
+                raise VersionMismatchError(
+                    f"{len(other)} of {len(versions)} workers run another {PACKAGE} version "
+                    f"({', '.join(f'{w}: {v}' for w, v in sorted(other.items()))}) than this "
+                    f"client ({self.version}): install {PACKAGE}=={self.version} on them "
+                    f"and restart them")
+            if not versions:
+                raise EngineError(f"the cluster at {self.scheduler} has no workers")
+            self._client.register_plugin(WarmKernels(self.version))
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    @property
+    def n_workers(self) -> int:
+        return len(self._client.scheduler_info(n_workers=-1)["workers"])
+
+    def map(self, fn: Callable[[Any], Any], items: Sequence[Any], description: str,
+            on_result: Callable[[int, Any], None] | None = None,
+            errors: str = "raise") -> list[Any]:
+        """``fn`` over ``items`` on the workers, results in the items' order. ``on_result``
+        (index, result) is called as each one arrives. ``errors="raise"`` re-raises a task's
+        exception (cancelling the rest); ``"return"`` gives the exception as its result.
+        Ctrl-C cancels what has not finished and re-raises: what ``on_result`` was given is
+        kept by the caller."""
+        from distributed import as_completed
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        if not items:
+            return []
+        task = functools.partial(_checked, fn, self.version)
+        futures = self._client.map(task, list(items), pure=False)
+        index = {f.key: k for k, f in enumerate(futures)}
+        results: list[Any] = [None] * len(items)
+        columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                   TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
+        try:
+            with Progress(*columns, disable=not self.progress) as bar:
+                job = bar.add_task(f"{description} on {self.n_workers} workers",
+                                   total=len(items))
+                for future in as_completed(futures):
+                    k = index[future.key]
+                    try:
+                        results[k] = future.result()
+                    except Exception as exc:
+                        if errors == "raise":
+                            raise
+                        results[k] = exc
+                    if on_result is not None:
+                        on_result(k, results[k])
+                    bar.advance(job)
+        except BaseException:
+            self._client.cancel(futures)
+            raise
+        return results
+
+    def close(self) -> None:
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def __exit__(self, kind: type[BaseException] | None, value: BaseException | None,
+                 trace: TracebackType | None) -> None:
+        self.close()
+
+
+def run_on_engine(fn: Callable[[Any], Any], items: Sequence[Any], description: str,
+                  workers: int | None = None, scheduler: str | None = None,
+                  progress: bool = True) -> list[Any]:
+    """``Engine.map`` on an engine of its own: the studies that map once."""
+    with Engine(workers, scheduler, progress) as engine:
+        return engine.map(fn, items, description)
