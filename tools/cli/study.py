@@ -11,6 +11,48 @@ from tools.cli.arguments import json_object, positive_float, positive_int, writa
 HELP = "the paper's studies over batch runs"
 
 
+def _add_engine(parser: argparse.ArgumentParser) -> None:
+    """Where a study's batch runs run (tools.studies.engine)."""
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=positive_int,
+                       help="worker processes of the embedded Dask cluster (default: cores)")
+    where.add_argument("--scheduler", metavar="tcp://HOST:8786",
+                       help="run on an existing Dask cluster instead (its workers need this "
+                            "package's version installed; README: Studies on a cluster)")
+
+
+def _add_sweep(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--spec", type=Path, required=True, metavar="FILE.toml",
+                        help="axes, sampling and figures (README: Sweeps)")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR",
+                        help="results folder; a second call resumes the points not done")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="print the point count and an estimated time, run nothing")
+    _add_engine(parser)
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _run_sweep(args: argparse.Namespace) -> int:
+    from tools.studies.sweep import estimate, format_estimate, run_sweep, summary_text
+    from tools.studies.sweep_spec import load_spec
+
+    spec = load_spec(args.spec)
+    out = writable_dir(args.out)
+    if args.dry_run:
+        print(format_estimate(estimate(spec, out, args.workers)))
+        return 0
+    result = run_sweep(spec, out, args.workers, args.scheduler, progress=not args.quiet)
+    print(summary_text(result, spec))
+    failed = sum(r["status"] != "ok" for r in result.rows)
+    print(f"{len(result.rows)} points ({result.ran} run now, {failed} failed, reasons in the "
+          f"table) in {result.wall_s:.0f} s; wrote {result.paths['parquet']}, "
+          f"{result.paths['csv'].name}, {len(result.paths) - 3} figures in {out / 'figures'}")
+    if result.interrupted:
+        print("interrupted: the finished points are kept; run the same command to resume")
+        return 130
+    return 0
+
+
 def _add_table2(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/table2"), help="output folder")
     parser.add_argument("--runs", default=",".join(TABLE_I),
@@ -21,7 +63,7 @@ def _add_table2(parser: argparse.ArgumentParser) -> None:
                         help="tune-pi.json: adds a pi-tuned column")
     parser.add_argument("--st-params", type=json_object, metavar="JSON",
                         help="self-tuning controller overrides, e.g. '{\"alpha_min\": 0.8}'")
-    parser.add_argument("--workers", type=positive_int, help="worker processes (default: cores)")
+    _add_engine(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -33,7 +75,7 @@ def _run_table2(args: argparse.Namespace) -> int:
     out = writable_dir(args.out)
     result = table2(out, scenarios=args.runs.split(","), duration_s=args.duration, dt=args.dt,
                     tuned_gains=tuned, st_params=args.st_params, workers=args.workers,
-                    progress=not args.quiet)
+                    progress=not args.quiet, scheduler=args.scheduler)
     print((out / "table2.md").read_text(), end="")
     print(f"wrote {out / 'table2.md'}, table2.csv, table2.json, "
           f"{len(result['figures'])} figures in {out / 'figures'}, runs in {out / 'runs'} "
@@ -51,6 +93,7 @@ def _add_tune_pi(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-evals", type=positive_int, default=80,
                         help="objective evaluations (each one batch run per disturbance)")
     parser.add_argument("--out", type=Path, default=Path("runs/tune-pi"), help="output folder")
+    _add_engine(parser)
     parser.add_argument("--quiet", action="store_true", help="no line per evaluation")
 
 
@@ -65,7 +108,7 @@ def _run_tune_pi(args: argparse.Namespace) -> int:
                   + "  ".join(f"{k}={v:.4g}" for k, v in gains.items()), flush=True)
 
     result = tune_pi(args.condition, args.gains.split(","), args.duration, args.dt,
-                     args.max_evals, progress)
+                     args.max_evals, progress, workers=args.workers, scheduler=args.scheduler)
     path = out / "tune-pi.json"
     path.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps({k: result[k] for k in ("initial_gains", "initial_objective",
@@ -83,7 +126,7 @@ def _add_delay(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--step", type=positive_float, default=0.02,
                         help="delay step, s (0.02)")
     parser.add_argument("--duration", type=positive_float, default=20.0)
-    parser.add_argument("--workers", type=positive_int)
+    _add_engine(parser)
     parser.add_argument("--out", type=Path, default=Path("runs/delay"))
     parser.add_argument("--quiet", action="store_true")
 
@@ -96,7 +139,8 @@ def _run_delay(args: argparse.Namespace) -> int:
     out = writable_dir(args.out)
     delays = np.arange(0.0, args.max + 1e-9, args.step)
     result = delay_margin(out, args.scenario, delays, args.duration, args.workers,
-                          progress=not args.quiet, path=args.path)
+                          progress=not args.quiet, path=args.path,
+                          scheduler=args.scheduler)
     print((out / "delay-margin.md").read_text())
     print(f"wrote {out / 'delay-margin.md'}, delay-margin.json, delay-margin.png")
     return 0 if result["margin_s"] is not None else 1
@@ -145,7 +189,7 @@ def _add_adaptive(parser: argparse.ArgumentParser) -> None:
                         help="the bench's reduced study (2 conditions, A, 2 quiet times, "
                              "1 seed)")
     parser.add_argument("--seeds", type=positive_int, help="ambient seeds 1..N (default 3)")
-    parser.add_argument("--workers", type=positive_int, help="worker processes (default: cores)")
+    _add_engine(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -156,7 +200,8 @@ def _run_adaptive(args: argparse.Namespace) -> int:
     if args.seeds:
         study = dataclasses.replace(study, seeds=tuple(range(1, args.seeds + 1)))
     out = writable_dir(args.out)
-    result = run_study(out, study, workers=args.workers, progress=not args.quiet)
+    result = run_study(out, study, workers=args.workers, progress=not args.quiet,
+                       scheduler=args.scheduler)
     print((out / "adaptive.md").read_text(), end="")
     print(f"wrote {out / 'adaptive.md'}, adaptive.json, adaptive.csv and "
           f"{len(result['figures'])} figures in {out / 'figures'} "
@@ -174,6 +219,8 @@ STUDIES = (
     ("commission", "commission an add-on at one condition: the self-tuning one commissions "
      "itself (its probe, ambient on); the fixed one is probed open loop and fitted offline",
      _add_commission, _run_commission),
+    ("sweep", "operating-condition sweeps (grid or Latin hypercube) on Dask: one table, "
+     "heat maps, resumable", _add_sweep, _run_sweep),
     ("adaptive", "the self-tuning add-on over the P78 x tie grid, disturbances A, E, G after "
      "quiet times, line-out cases, ambient on, against pi, pi+st-fixed, a warm start and an "
      "oracle", _add_adaptive, _run_adaptive),

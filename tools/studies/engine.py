@@ -14,6 +14,7 @@ import functools
 import importlib.metadata
 import logging
 import os
+import warnings
 from collections.abc import Callable, Sequence
 from types import TracebackType
 from typing import Any
@@ -106,9 +107,13 @@ class Engine:
 
         try:
             if self.scheduler is None:
-                self._cluster = LocalCluster(
-                    n_workers=self.workers, threads_per_worker=1, processes=True,
-                    dashboard_address=None, silence_logs=logging.CRITICAL)
+                with warnings.catch_warnings():
+                    # another cluster on the host has the default HTTP port: Dask takes another
+                    warnings.filterwarnings("ignore", "Port .* is already in use")
+                    self._cluster = LocalCluster(
+                        n_workers=self.workers, threads_per_worker=1, processes=True,
+                        host="127.0.0.1", dashboard_address=None,
+                        silence_logs=logging.CRITICAL)
                 self._client = Client(self._cluster)
             else:
                 self._client = Client(self.scheduler, timeout="20s")
