@@ -355,12 +355,15 @@ def soak_bench(seconds: float, scenario: str) -> dict:
 def run_bench(repeats: int = 5, jit: bool = True, hil_s: float = 0.0,
               study: bool = False, soak_s: float = 0.0, stress_s: float = 0.0,
               stress_repeats: int = 3,
-              stress_settings: tuple[str, ...] = ("default", "rt")) -> dict:
+              stress_settings: tuple[str, ...] = ("default", "rt"), sweep_points: int = 0,
+              andes: bool = False) -> dict:
     """Controller and plant; JIT start-up unless ``jit`` is False; real-time HIL runs of
     ``hil_s`` seconds when positive; the whole Table II study and the reduced adaptive study
     when ``study``; a soak of ``soak_s`` seconds of each plant in real time when positive;
     the HIL cases under a CPU hog on every core, ``stress_s`` seconds a run, when positive
-    (``tools.bench.stress``)."""
+    (``tools.bench.stress``); a sweep point's cost and a ``sweep_points`` sweep's throughput
+    when positive (``tools.bench.sweeps``); ANDES's TDS against ours when ``andes``
+    (``tools.bench.andes_ratio``)."""
     result = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                           "processor": platform.machine()},
               "controller": controller_bench(repeats), "addon": addon_bench(repeats),
@@ -378,6 +381,14 @@ def run_bench(repeats: int = 5, jit: bool = True, hil_s: float = 0.0,
         from tools.bench.stress import stress_bench
 
         result["stress"] = stress_bench(stress_s, stress_repeats, stress_settings)
+    if sweep_points > 0:
+        from tools.bench.sweeps import sweep_bench
+
+        result["sweep"] = sweep_bench(sweep_points)
+    if andes:
+        from tools.bench.andes_ratio import andes_ratio
+
+        result["andes"] = andes_ratio()
     return result
 
 

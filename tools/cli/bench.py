@@ -31,6 +31,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default=["default", "rt"], help="which settings --stress runs")
     parser.add_argument("--study", action="store_true",
                         help="also time the whole Table II study (make bench does)")
+    parser.add_argument("--sweep", type=int, default=0, metavar="N",
+                        help="also time one sweep point against a Table II run and an N-point "
+                             "sweep on the embedded Dask cluster (make bench: 300)")
+    parser.add_argument("--andes", action="store_true",
+                        help="also time ANDES's TDS against ours on the textbook system with a "
+                             "bus-8 fault (needs the extra: pip install -e '.[andes]')")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
     result = run_bench(repeats=args.repeats, jit=not args.no_jit, hil_s=args.hil,
                        study=args.study, soak_s=args.soak, stress_s=args.stress,
                        stress_repeats=args.stress_repeats,
-                       stress_settings=tuple(args.stress_settings))
+                       stress_settings=tuple(args.stress_settings), sweep_points=args.sweep,
+                       andes=args.andes)
     text = json.dumps(result, indent=2) + "\n"
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
