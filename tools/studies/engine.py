@@ -147,7 +147,8 @@ class Engine:
             errors: str = "raise") -> list[Any]:
         """``fn`` over ``items`` on the workers, results in the items' order. ``on_result``
         (index, result) is called as each one arrives. ``errors="raise"`` re-raises a task's
-        exception (cancelling the rest); ``"return"`` gives the exception as its result.
+        exception (cancelling the rest); ``"return"`` gives the exception as its result
+        (a worker of another version still stops the map).
         Ctrl-C cancels what has not finished and re-raises: what ``on_result`` was given is
         kept by the caller."""
         from distributed import as_completed
@@ -177,7 +178,7 @@ class Engine:
                     try:
                         results[k] = future.result()
                     except Exception as exc:
-                        if errors == "raise":
+                        if errors == "raise" or isinstance(exc, VersionMismatchError):
                             raise
                         results[k] = exc
                     if on_result is not None:

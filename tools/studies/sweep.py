@@ -158,7 +158,7 @@ def write_table(rows: list[dict], folder: Path) -> dict[str, Path]:
 class SweepResult:
     rows: list[dict]
     ran: int
-    """Points run by this call (the others were done already)."""
+    """Points this call finished (the others were done already, or not reached)."""
     interrupted: bool
     wall_s: float
     paths: dict[str, Path]
@@ -167,8 +167,8 @@ class SweepResult:
 def run_sweep(spec: SweepSpec, out: Path, workers: int | None = None,
               scheduler: str | None = None, progress: bool = True,
               on_row: Callable[[dict], None] | None = None) -> SweepResult:
-    """Run the points of ``spec`` not done in ``out`` yet; write the table and figures of all
-    of them (on Ctrl-C: of those finished, then re-raise nothing: ``interrupted`` says so)."""
+    """Run the points of ``spec`` not done in ``out`` yet, then write the table and figures
+    of every finished one. Ctrl-C stops the run and still writes them (``interrupted``)."""
     from tools.studies.sweep_figures import write_figures
 
     started = time.perf_counter()
@@ -177,17 +177,20 @@ def run_sweep(spec: SweepSpec, out: Path, workers: int | None = None,
     out.mkdir(parents=True, exist_ok=True)
     done = {k: r for k, r in read_journal(out).items() if r.get("status") in DONE}
     todo = [p for p in todo_all if p.key not in done]
+    ran = 0
     interrupted = False
     if todo:
         _end_torn_line(out / JOURNAL)
         with (out / JOURNAL).open("a") as journal:
             def keep(k: int, row: Any) -> None:
+                nonlocal ran
                 if isinstance(row, BaseException):  # the worker died: a row, run again next
                     row = {"key": todo[k].key, **dict(todo[k].params), "status": "lost",
                            "reason": f"{type(row).__name__}: {row}", "version": version}
                 journal.write(json.dumps(row) + "\n")
                 journal.flush()
                 done[row["key"]] = row
+                ran += 1
                 if on_row is not None:
                     on_row(row)
 
@@ -201,14 +204,14 @@ def run_sweep(spec: SweepSpec, out: Path, workers: int | None = None,
     wall = time.perf_counter() - started
     paths = write_table(rows, out)
     meta = {"spec": spec.source, "version": version, "points": len(todo_all),
-            "finished": len(rows), "ran": len(todo) if not interrupted else None,
-            "failed": sum(r["status"] != "ok" for r in rows), "interrupted": interrupted,
-            "wall_s": wall, "scheduler": scheduler, "workers": workers}
+            "finished": len(rows), "ran": ran, "failed": sum(r["status"] != "ok" for r in rows),
+            "interrupted": interrupted, "wall_s": wall, "scheduler": scheduler,
+            "workers": workers}
     (out / "sweep-meta.json").write_text(json.dumps(meta, indent=2) + "\n")
     paths["meta"] = out / "sweep-meta.json"
     if rows:
         paths.update(write_figures(rows, spec, out / "figures"))
-    return SweepResult(rows, len(todo), interrupted, wall, paths)
+    return SweepResult(rows, ran, interrupted, wall, paths)
 
 
 def estimate(spec: SweepSpec, out: Path, workers: int | None = None) -> dict[str, Any]:
@@ -216,10 +219,11 @@ def estimate(spec: SweepSpec, out: Path, workers: int | None = None) -> dict[str
     from the rows already in ``out``, or from one point per setting evaluated here now."""
     version = package_version()
     todo_all = points(spec, version)
-    done = {k for k, r in read_journal(out).items() if r.get("status") in DONE}
+    journal = read_journal(out)
+    done = {k for k, r in journal.items() if r.get("status") in DONE}
     todo = [p for p in todo_all if p.key not in done]
     known: dict[str, list[float]] = {}
-    for r in read_journal(out).values():
+    for r in journal.values():
         if r.get("status") == "ok" and r.get("simulated_s"):
             known.setdefault(r["setting"], []).append(r["wall_s"] / r["simulated_s"])
     source = "rows already in the output folder"

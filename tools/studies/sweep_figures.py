@@ -51,7 +51,7 @@ def _draw(grid: np.ndarray, xs: list[str], ys: list[str], spec: SweepSpec, title
                       cmap="RdBu" if diverging else "viridis",
                       **({"vmin": -span, "vmax": span} if diverging else {}))
     for (j, i), v in np.ndenumerate(grid):
-        ax.text(i, j, "fail" if np.isnan(v) else f"{v:.3g}", ha="center", va="center",
+        ax.text(i, j, "n/a" if np.isnan(v) else f"{v:.3g}", ha="center", va="center",
                 fontsize=8, color="black" if diverging else "white")
     ax.set_xticks(range(len(xs)), xs)
     ax.set_yticks(range(len(ys)), ys)
@@ -67,7 +67,8 @@ def _draw(grid: np.ndarray, xs: list[str], ys: list[str], spec: SweepSpec, title
 
 
 def write_figures(rows: list[dict], spec: SweepSpec, folder: Path) -> dict[str, Path]:
-    """The heat maps of ``rows`` (a grid cell without a finite value reads "fail")."""
+    """The heat maps of ``rows``; a cell without a finite value (its points failed, or no
+    mode was estimated) reads "n/a"."""
     x, y, value = spec.figures["x"], spec.figures["y"], spec.figures["value"]
     if x is None or y is None:
         return {}
