@@ -306,9 +306,11 @@ class SelfTuningAddon:
         sc["phase_left"] = self._par["commission_n"][0]
         sc["reported"] = sc["state"]
 
-    def step(self, y: float, y_ref: float = 0.0, u_applied: float | None = None) -> float:
+    def step(self, y: float, y_ref: float = 0.0, u_applied: float | None = None,
+             measurement: np.ndarray | None = None) -> float:
         """One sample: returns u within +-u_max. ``u_applied`` is the input that reached the
-        plant since the previous call (by default the u last returned)."""
+        plant since the previous call (by default the u last returned); the plant's
+        ``measurement`` vector is not used (``controller.laws.Law``)."""
         has = u_applied is not None
         return addon_step(self._par, self._st, float(y), float(y_ref),
                           0.0 if u_applied is None else float(u_applied), has)
@@ -384,6 +386,16 @@ class SelfTuningAddon:
         return {name: int(self._sc(name)) for name in (
             "t", "commissions", "reidentifications", "frozen_updates", "jumps",
             "rejected", "limited", "effort_cuts", "updates", "covariance_resets")}
+
+    @property
+    def limits(self) -> tuple[float, float]:
+        return -self.config.u_max, self.config.u_max
+
+    def diagnostics(self) -> dict[str, float]:
+        """The figures a law reports (``controller.laws.Law``)."""
+        freq, damping = self.mode
+        return {"alpha": self.alpha, "freq_hz": freq, "damping_ratio": damping,
+                "validity": self.validity[0], "state": float(self.status_code)}
 
     # --- the model as a file -------------------------------------------------------------
     def model(self) -> dict:

@@ -24,15 +24,17 @@ model, the loaded one, or the profile's commissioned model), the sequence check 
 new stream from 0, and the grid is phased again; nothing measured before the restart is used.
 """
 
+import math
 import queue
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import zenoh
 
 from bridge.clock import PacingClock, phase_shift_ns
-from bridge.entities import CONTROLLER
+from bridge.entities import CONTROLLER, Entity, register
 from bridge.runtime import (
     NewestFrame,
     PacedProcess,
@@ -56,6 +58,7 @@ from bridge.wire import (
     encode_ctrl,
 )
 from controller.addon import SelfTuningAddon, load_model, save_model
+from controller.laws import GuardedLaw, law_choice, make_law
 from controller.profiles import addon_overrides, make_addon
 from controller.self_tuning import SelfTuningController
 
@@ -90,6 +93,11 @@ class ControllerOptions(ProcessOptions):
     """The self-tuning add-on may excite the plant to identify it (``--no-probe``: False)."""
     model_in: Path | None = None
     model_out: Path | None = None
+    law: str | None = None
+    """A plug-in law instead of the add-on (``controller.laws``: a name, module:factory or
+    path.py:factory), with its ``law_param`` (key=value) or a ``law_file``."""
+    law_param: list[str] = field(default_factory=list)
+    law_file: Path | None = None
 
 
 @dataclass(slots=True)
@@ -131,9 +139,20 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         check_options(options)
         super().__init__(options, Timings(_CAPACITY, TIMING))
         self.model = None if options.model_in is None else load_model(options.model_in)
-        # a bad model file or parameter fails here, before any session starts
+        # a bad model file, law or parameter fails here, before any session starts
         make_addon(LAYOUT_TWO_AREA, options.addon, self._overrides(LAYOUT_TWO_AREA),
                    self.model)
+        self.law = law_choice(options.law, options.law_param, options.law_file)
+        self.law_ctl = None if self.law is None else GuardedLaw(
+            make_law(*self.law), self.law[0],
+            # real time: the law's budget is the deadline; lockstep waits for it
+            options.deadline if options.mode == "realtime" else None)
+        self.law_diagnostics: tuple[str, ...] = ()
+        if self.law_ctl is not None:
+            self.law_diagnostics = tuple(self.law_ctl.diagnostics())
+            if self.law_diagnostics:  # a view of its own in the recording (bridge.entities)
+                register(Entity("controller/law", f"Law diagnostics ({self.law_ctl.name})",
+                                (CONTROLLER,), self.law_diagnostics))
         self.saved_model: str | None = None
         self.decoder = FrameDecoder(KIND_MEAS)
         self.event_decoder = FrameDecoder(KIND_EVENT)
@@ -144,7 +163,7 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         or the sample answered late)."""
         self.rephases = 0
         self.ctrl_seq = 0
-        self.ctl: SelfTuningAddon | SelfTuningController | None = None
+        self.ctl: SelfTuningAddon | SelfTuningController | GuardedLaw | None = None
         """Made for the plant's layout by its first measurement (``_controller_for``)."""
         self.layout = 0
         self.last_status = -1
@@ -160,12 +179,16 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         o = self.options
         return addon_overrides(layout, o.addon, o.u_limit, o.alpha_min, o.probe)
 
-    def _controller_for(self, frame: Frame) -> SelfTuningAddon | SelfTuningController:
+    def _controller_for(self, frame: Frame
+                        ) -> SelfTuningAddon | SelfTuningController | GuardedLaw:
         if self.ctl is None:
             self.layout = frame.layout
-            self.ctl = make_addon(frame.layout, self.options.addon,
-                                  self._overrides(frame.layout),
-                                  self.model if frame.layout == LAYOUT_TWO_AREA else None)
+            o = self.options
+            if self.law_ctl is not None:
+                self.ctl = self.law_ctl
+            else:
+                self.ctl = make_addon(frame.layout, o.addon, self._overrides(frame.layout),
+                                      self.model if frame.layout == LAYOUT_TWO_AREA else None)
             ts = self.ctl.config.ts
             if abs(ts - self.options.ts) > 1e-12:
                 raise ValueError(f"this plant's add-on (model, prefilter) is made for Ts = "
@@ -177,23 +200,32 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         """Step the controller on ``frame`` and publish; returns (t_computed, t_published)."""
         ctl = self._controller_for(frame)
         y, y_ref, u_applied = frame.values[:3]
-        u = ctl.step(y, y_ref, u_applied)
+        u = ctl.step(y, y_ref, u_applied, np.asarray(frame.values[3:]))
         computed = time.monotonic_ns()
         status = ctl.status_code
+        alpha = ctl.alpha  # a law without a pole shift has none: 0 on the wire
         self.ctrl_pub.put(encode_ctrl(self.ctrl_seq, frame.plant_time, time.monotonic_ns(),
-                                      frame.seq, u, ctl.alpha, status))
+                                      frame.seq, u, alpha if math.isfinite(alpha) else 0.0,
+                                      status))
         published = time.monotonic_ns()
         self.ctrl_seq += 1
         self._log(ctl, frame.plant_time, wall_s, u, status)
         return computed, published
 
-    def _log(self, ctl: SelfTuningAddon | SelfTuningController, t: float, wall_s: float,
-             u: float, status: int) -> None:
+    def _log(self, ctl: SelfTuningAddon | SelfTuningController | GuardedLaw, t: float,
+             wall_s: float, u: float, status: int) -> None:
         """The add-on's state into the recording (a change of state as an event)."""
         if status != self.last_status:
             self.last_status = status
             self.state_changes += 1
             self.telemetry.note("events/controller", t, wall_s, f"add-on: {ctl.status}")
+        if isinstance(ctl, GuardedLaw):
+            for text in ctl.events():
+                self.telemetry.note("events/controller", t, wall_s, f"law: {text}")
+            if self.law_diagnostics:
+                now = ctl.diagnostics()
+                self.telemetry.add("controller/law", t, wall_s,
+                                   tuple(now.get(k, math.nan) for k in self.law_diagnostics))
         freq, damping = ctl.mode
         self.telemetry.add("controller/alpha", t, wall_s, ctl.alpha)
         self.telemetry.add("controller/theta", t, wall_s, tuple(ctl.theta))
@@ -420,7 +452,9 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         if ctl is None:
             return None
         return {
-            "layout": self.layout, "addon": o.addon, "status": ctl.status,
+            "layout": self.layout, "addon": o.addon if self.law is None else None,
+            "law": None if self.law is None else {"law": self.law[0], "params": self.law[1]},
+            "status": ctl.status,
             "state_changes": self.state_changes, "counters": ctl.counters,
             "theta": [float(v) for v in ctl.theta], "alpha": ctl.alpha,
             "mode": dict(zip(("freq_hz", "damping_ratio"), map(float, ctl.mode), strict=True)),

@@ -442,12 +442,14 @@ class SelfTuningController:
         sc["beta"] = 1.0
         sc["prbs"] = _PRBS_SEED
 
-    def step(self, y: float, y_ref: float = 0.0, u_applied: float | None = None) -> float:
+    def step(self, y: float, y_ref: float = 0.0, u_applied: float | None = None,
+             measurement: np.ndarray | None = None) -> float:
         """One sample: identify with y(t), return u(t) within [u_min, u_max].
 
         ``u_applied`` is the input that really reached the plant since the previous call (by
         default the u last returned). A non-finite argument is rejected and counted, the
-        state is left untouched and the last output is returned again.
+        state is left untouched and the last output is returned again. The plant's
+        ``measurement`` vector is not used (the drivers pass it to every law).
         """
         has_applied = u_applied is not None
         return st_step(*self._arrays, float(y), float(y_ref),

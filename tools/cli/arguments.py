@@ -9,7 +9,7 @@ from pathlib import Path
 
 from bridge.security import add_security_arguments
 from bridge.session import DEFAULT_PORT, SessionOptions, add_session_arguments
-from bridge.wire import SAMPLE_TIME_S
+from bridge.wire import ADDON_VARIANTS, SAMPLE_TIME_S
 
 
 def positive_float(text: str) -> float:
@@ -64,6 +64,40 @@ def add_addon_arguments(command: argparse.ArgumentParser) -> None:
                          help="start pi+st warm from this model (from --model-out)")
     command.add_argument("--model-out", type=Path, metavar="FILE",
                          help="write pi+st's model in service at the end of the run")
+
+
+def add_law_arguments(command: argparse.ArgumentParser) -> None:
+    """A plug-in damping law as the add-on (``controller.laws``): batch runs, the controller
+    process, ``run``."""
+    command.add_argument("--law", metavar="NAME|module:factory|path.py:factory",
+                         help="a damping law instead of the add-on (built in: st; README: "
+                              "Bring your own law); with --controller pi, or as pi+LAW")
+    command.add_argument("--law-param", action="append", metavar="KEY=VALUE",
+                         help="a keyword argument of the law's factory (repeat; the value is "
+                              "read as TOML: 1.5, true, \"text\", [1, 2])")
+    command.add_argument("--law-file", type=Path, metavar="FILE.toml",
+                         help="law = \"...\" and a [params] table (--law-param on top)")
+
+
+def setting_and_law(controller: str, law: str | None) -> tuple[str, str | None]:
+    """``--controller pi+LAW`` (LAW not an add-on) is ``--controller pi --law LAW``; a law
+    is the add-on of ``pi`` only."""
+    if controller.startswith("pi+") and controller not in ADDON_VARIANTS:
+        if law is not None and law != controller[3:]:
+            raise ValueError(f"--controller {controller} and --law {law} name two laws")
+        return "pi", controller[3:]
+    if law is not None and controller != "pi":
+        raise ValueError(f"--law runs as the add-on of --controller pi (or pi+LAW), not of "
+                         f"--controller {controller}")
+    return controller, law
+
+
+def controller_setting(text: str) -> str:
+    """An argparse type: none, pi, an add-on variant, or pi+LAW."""
+    if text in ("none", "pi", *ADDON_VARIANTS) or (text.startswith("pi+") and len(text) > 3):
+        return text
+    raise argparse.ArgumentTypeError(
+        f"{text!r}: use none, pi, {', '.join(ADDON_VARIANTS)} or pi+LAW")
 
 
 def add_ambient_arguments(command: argparse.ArgumentParser) -> None:

@@ -5,6 +5,7 @@ import argparse
 from bridge.wire import ADDON_VARIANTS
 from tools.cli.arguments import (
     add_addon_arguments,
+    add_law_arguments,
     add_process_arguments,
     add_ts_argument,
     options_from,
@@ -13,7 +14,7 @@ from tools.cli.arguments import (
     writable_dir,
 )
 
-HELP = "the self-tuning controller on its clock"
+HELP = "the self-tuning controller (or a plug-in law) on its clock"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,6 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--alpha-min", type=float, help="override the plant profile")
     parser.add_argument("--u-limit", type=positive_float, help="override the profile")
     add_addon_arguments(parser)
+    add_law_arguments(parser)
     add_process_arguments(parser)
 
 

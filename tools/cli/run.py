@@ -13,14 +13,17 @@ from tools.cli import emulator as emulator_command
 from tools.cli.arguments import (
     add_addon_arguments,
     add_ambient_arguments,
+    add_law_arguments,
     add_realtime_arguments,
+    controller_setting,
     forward,
     positive_float,
+    setting_and_law,
     writable_dir,
 )
 
 HELP = "emulator and controller as two supervised processes"
-_SET_BY_RUN = ("scenario", "duration", "out", "mode", "controller", "viewer", "secure")
+_SET_BY_RUN = ("scenario", "duration", "out", "mode", "controller", "viewer", "secure", "law")
 """Flags of ``run`` that ``tools.drivers.pair`` or ``child_flags`` give each child itself."""
 
 
@@ -30,9 +33,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/rt"))
     parser.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime")
     add_realtime_arguments(parser, per_process=False)
-    parser.add_argument("--controller", choices=ADDON_VARIANTS, default="pi+st",
-                        help="the add-on the controller runs (pi+st: the self-tuning one)")
+    parser.add_argument("--controller", type=controller_setting, default="pi+st",
+                        metavar="pi+st|pi+st-fixed|pi+st-spec|pi+LAW|pi",
+                        help="the add-on the controller runs (pi+st: the self-tuning one; "
+                             "pi+LAW or pi with --law: a plug-in law)")
     add_addon_arguments(parser)
+    add_law_arguments(parser)
     add_ambient_arguments(parser)
     add_security_arguments(parser, run_makes_credentials=True)
     parser.add_argument("--insecure", action="store_true",
@@ -57,10 +63,18 @@ def child_flags(args: argparse.Namespace, viewer: str | None) -> tuple[list[str]
     both = []
     if viewer:
         both += ["--viewer", viewer]
+    setting, law = setting_and_law(args.controller, args.law)
+    if setting in ("none", "pi") and law is None and args.law_file is None:
+        raise ValueError(f"--controller {setting}: the controller process needs an add-on "
+                         f"(pi+st, pi+st-fixed, pi+st-spec) or a law (pi+LAW, --law)")
+    # a law is the add-on of pi: the plant takes its input as it takes pi+st's
+    plant = setting if setting in ADDON_VARIANTS else "pi+st"
+    addon = ["--addon", setting] if setting in ADDON_VARIANTS else \
+        ([] if law is None else ["--law", law])
     emulator = [*forward(args, _child_parser(emulator_command), _SET_BY_RUN), *both,
-                "--controller", args.controller, *(["--cpu", "0"] if args.pin else [])]
+                "--controller", plant, *(["--cpu", "0"] if args.pin else [])]
     controller = [*forward(args, _child_parser(controller_command), _SET_BY_RUN), *both,
-                  "--addon", args.controller, *(["--cpu", "1"] if args.pin else [])]
+                  *addon, *(["--cpu", "1"] if args.pin else [])]
     return emulator, controller
 
 

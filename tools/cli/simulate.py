@@ -8,8 +8,11 @@ from bridge.wire import ADDON_VARIANTS
 from tools.cli.arguments import (
     add_addon_arguments,
     add_ambient_arguments,
+    add_law_arguments,
     add_plant_model_arguments,
+    controller_setting,
     positive_float,
+    setting_and_law,
     writable_dir,
 )
 
@@ -21,16 +24,18 @@ _SHOWN = ("completed", "p78_initial_mw", "p78_final_mw", "p78_swing_first_5s_mw"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="I-A ... IV-G, textbook, or a scenario .json file")
-    parser.add_argument("--controller", choices=("none", "pi", *ADDON_VARIANTS), default="pi",
+    parser.add_argument("--controller", type=controller_setting, default="pi",
+                        metavar="none|pi|pi+st|pi+st-fixed|pi+st-spec|pi+LAW",
                         help="pi+st: the self-tuning add-on; pi+st-fixed: the first round's "
                              "add-on; pi+st-spec: the paper's as docs/CONTROLLER-SPEC.md "
-                             "specifies it")
+                             "specifies it; pi+LAW: pi with --law LAW")
     parser.add_argument("--duration", type=positive_float,
                         help="seconds (default: the scenario's, 20)")
     parser.add_argument("--dt", type=positive_float, default=1e-3, help="step (0.001 s)")
     parser.add_argument("--out", type=Path, help="write run.csv and run.rrd here")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     add_addon_arguments(parser)
+    add_law_arguments(parser)
     add_ambient_arguments(parser)
     add_plant_model_arguments(parser)
 
@@ -38,19 +43,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from bridge.wire import LAYOUT_TWO_AREA
     from controller.addon import load_model, save_model
+    from controller.laws import guarded, law_choice
     from controller.profiles import addon_overrides
     from emulator.scenarios import load_scenario, with_ambient
     from tools.drivers.batch import make_plant, simulate, write_outputs
 
+    setting, law = setting_and_law(args.controller, args.law)
+    chosen = law_choice(law, args.law_param, args.law_file)
+    if chosen is not None and setting != "pi":
+        raise ValueError("--law-file runs as the add-on of --controller pi")
     scenario = load_scenario(args.scenario)
     if args.ambient or args.ambient_seed is not None:
         scenario = with_ambient(scenario, args.ambient_seed)
-    overrides = (addon_overrides(LAYOUT_TWO_AREA, args.controller, probe=args.probe)
-                 if args.controller in ADDON_VARIANTS else None)
-    plant = make_plant(scenario, args.controller, args.dt, args.loads, args.saturation)
-    result = simulate(scenario, args.controller, dt=args.dt, duration=args.duration,
+    overrides = (addon_overrides(LAYOUT_TWO_AREA, setting, probe=args.probe)
+                 if setting in ADDON_VARIANTS else None)
+    plant = make_plant(scenario, "pi+st" if chosen else setting, args.dt, args.loads,
+                       args.saturation)
+    result = simulate(scenario, setting, dt=args.dt, duration=args.duration,
                       plant=plant, st_params=overrides,
-                      addon_model=None if args.model_in is None else load_model(args.model_in))
+                      addon_model=None if args.model_in is None else load_model(args.model_in),
+                      law=None if chosen is None else guarded(*chosen))
     paths = write_outputs(result, writable_dir(args.out)) if args.out else {}
     if args.model_out:
         if result.model is None:
@@ -62,7 +74,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0 if result.summary["completed"] else 1
-    print(f"{scenario.name} with {args.controller}: {summary['steps']} steps of "
+    print(f"{scenario.name} with {args.controller}"
+          f"{'' if chosen is None or args.law is None else ' + ' + chosen[0]}: "
+          f"{summary['steps']} steps of "
           f"{args.dt * 1e3:g} ms in {summary['wall_s']:.3f} s "
           f"({summary['real_time_factor']:.0f}x real time)")
     for key in (k for k in _SHOWN if k in summary):

@@ -14,7 +14,9 @@ from bridge.entities import BATCH, legends
 from bridge.recording import save_columns
 from bridge.wire import ADDON_VARIANTS, CONTROL_STATUS, LAYOUT_TWO_AREA, SAMPLE_TIME_S
 from controller.addon import SelfTuningAddon
+from controller.laws import GuardedLaw
 from controller.profiles import make_addon
+from controller.self_tuning import SelfTuningController
 from emulator import dynamics as dyn
 from emulator.scenarios import Scenario
 from emulator.two_area import MachineModel, TwoAreaPlant, UpfcModel, plant_setting
@@ -65,13 +67,15 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
              duration: float | None = None, plant: TwoAreaPlant | None = None,
              st_params: dict | None = None, delay_s: float = 0.0, jitter_s: float = 0.0,
              delay_seed: int = 1, meas_delay_s: float = 0.0, meas_jitter_s: float = 0.0,
-             addon_model: dict | None = None) -> SimulationResult:
+             addon_model: dict | None = None, law: GuardedLaw | None = None
+             ) -> SimulationResult:
     """Run ``scenario`` under ``setting`` (none, pi, or an add-on variant of
     ``controller.profiles.ADDON_VARIANTS``); the plant may be passed in already built.
     ``st_params`` override the add-on's parameters, ``addon_model`` starts pi+st warm.
     ``delay_s`` (+ up to ``jitter_s``) delays each add-on control on its way to the plant,
     ``meas_delay_s`` (+ ``meas_jitter_s``) each measurement on its way to the add-on, as the
-    emulator's ``--delay`` and ``--meas-delay`` do (bridge.delay)."""
+    emulator's ``--delay`` and ``--meas-delay`` do (bridge.delay). ``law`` (with ``pi``) is a
+    plug-in law behind its guard (``controller.laws``) as the add-on."""
     duration = scenario.duration_s if duration is None else duration
     if not duration > 0:
         raise ValueError(f"duration must be positive, got {duration}")
@@ -81,15 +85,19 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
     if late:
         raise ValueError(f"{scenario.name}: an event starts at {late[0]} s, not before the end "
                          f"of a {duration} s run")
-    plant = make_plant(scenario, setting, dt) if plant is None else plant
+    if law is not None and setting != "pi":
+        raise ValueError(f"a law is the add-on of the pi setting, got {setting!r} with it")
+    plant = make_plant(scenario, "pi+st" if law else setting, dt) if plant is None else plant
     plant.reset()
     n = round(duration / dt)
     every = max(1, round(SAMPLE_TIME_S / dt))
-    ctl = None
+    ctl: SelfTuningAddon | SelfTuningController | GuardedLaw | None = None
     columns: tuple[str, ...] = COLUMNS
     if setting in ADDON_VARIANTS:
         ctl = make_addon(LAYOUT_TWO_AREA, setting, st_params, addon_model)
         columns += tuple(ctl.theta_names)
+    elif law is not None:
+        ctl = law
     data = np.empty((n, len(columns)))
     addon = np.full(len(columns) - COLUMN["alpha"], np.nan)
     t_col, p78_col, v7_col, vdc_col, mse_col, u_col, msh_col, dsh_col, g1_col = (
@@ -101,16 +109,19 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
     alg = plant.alg
     line = DelayLine.of_seconds(delay_s, jitter_s, dt, delay_seed)
     meas_line = DelayLine.of_seconds(meas_delay_s, meas_jitter_s, dt, delay_seed + 1)
-    first_inputs = None
+    first_values = None
     events: list[dict] = []
     _warm_up(plant, ctl)
     started = time.perf_counter()
     for k in range(n):
         if ctl is not None and k % every == 0:
-            inputs = plant.controller_inputs()
-            first_inputs = first_inputs or inputs
-            meas_line.push(k, inputs)
-            line.push(k, ctl.step(*meas_line.held(k, first_inputs)))
+            # what the emulator publishes: the add-on's inputs, then the measurement vector
+            measured = plant.measurement()
+            values = (*plant.controller_inputs(measured), *measured)
+            first_values = first_values or values
+            meas_line.push(k, values)
+            held = meas_line.held(k, first_values)
+            line.push(k, ctl.step(held[0], held[1], held[2], np.asarray(held[3:])))
             status = ctl.status_code
             if not events or events[-1]["code"] != status:
                 events.append({"t": k * dt, "code": status, "status": CONTROL_STATUS[status]})
@@ -144,7 +155,7 @@ def _warm_up(plant: TwoAreaPlant, ctl) -> None:
     plant.step()
     plant.measurement()
     plant.reset()
-    if ctl is not None:
+    if isinstance(ctl, SelfTuningAddon | SelfTuningController):
         type(ctl)().step(0.0)
 
 
@@ -179,7 +190,8 @@ def summarise(result: SimulationResult, n_planned: int, ctl, events: list[dict])
         summary["st_counters"] = ctl.counters
         summary["addon_events"] = events
         alpha = result.column("alpha")
-        summary["alpha_range"] = [float(np.nanmin(alpha)), float(np.nanmax(alpha))]
+        summary["alpha_range"] = ([float(np.nanmin(alpha)), float(np.nanmax(alpha))]
+                                  if np.isfinite(alpha).any() else None)
         freq, damping = ctl.mode
         summary["addon_mode"] = {"freq_hz": float(freq), "damping_ratio": float(damping)}
         if isinstance(ctl, SelfTuningAddon):

@@ -39,7 +39,8 @@ class Recorder:
 
 
 def advance(plant: TwoAreaPlant, ctl, until_s: float, rec: Recorder) -> bool:
-    """Step plant and add-on (None: none) to ``until_s``; False when synchronism was lost
+    """Step plant and add-on (None: none; any ``controller.laws.Law``-like add-on) to
+    ``until_s``; False when synchronism was lost
     (the two areas' machines 180 degrees apart from where they started, or P78 not finite;
     the run stops there)."""
     every = round(SAMPLE_TIME_S / plant.dt)
@@ -48,7 +49,8 @@ def advance(plant: TwoAreaPlant, ctl, until_s: float, rec: Recorder) -> bool:
     reference = rec.data[0, 2] if rec.n else None
     while k < k_end:
         if ctl is not None and k % every == 0:
-            plant.u = ctl.step(*plant.controller_inputs())
+            measured = plant.measurement()
+            plant.u = ctl.step(*plant.controller_inputs(measured), measured)
         n = min(k_end - k, every - k % every)
         plant.run(n, rec.data, rec.n)
         chunk = rec.data[rec.n : rec.n + n]
