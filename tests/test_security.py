@@ -576,9 +576,11 @@ def _hijack(mode: str, out: Path, extra: list[str], duration: float = 6.0) -> di
                 HEADER.unpack_from(s.payload.to_bytes())[3:5]))
         links = [0, 0]  # the most peers each rogue had while the run went
         deadline = time.monotonic() + duration + 90
-        while time.monotonic() < deadline and run.poll() is None:
+        while True:  # counted once at least: a short run may end before the loop's first turn
             links = [max(n, len(list(r.info.peers_zid()))) for n, r in zip(links, rogues,
                                                                           strict=True)]
+            if time.monotonic() >= deadline or run.poll() is not None:
+                break
             if seen:
                 seq, plant_time = seen[-1]
                 for rogue in rogues:
@@ -620,7 +622,7 @@ def test_a_default_realtime_run_cannot_be_hijacked_and_insecure_still_runs(tmp_p
     assert frames["rejected_total"] == 0
     # every control that reached the plant was the controller's (none foreign arrived)
     assert frames["accepted"] <= seen["controller"]["controls_published"]
-    insecure = _hijack("lockstep", tmp_path / "insecure", ["--insecure"], duration=2.0)
+    insecure = _hijack("lockstep", tmp_path / "insecure", ["--insecure"], duration=6.0)
     # without authentication anyone could link, see the measurements and answer them (the
     # rogue that offers a password refuses an acceptor without authentication itself)
     assert insecure["exit"] == 0 and insecure["links"] == [1, 0] and insecure["answered"] > 0
