@@ -75,8 +75,14 @@ def _self_tuning(**params: Any) -> Law:
     return SelfTuningAddon(**params)
 
 
-BUILTIN: dict[str, Callable[..., Law]] = {"st": _self_tuning}
-"""The laws known by name."""
+def _pod(**params: Any) -> Law:
+    from controller.pod import make
+
+    return make(**params)
+
+
+BUILTIN: dict[str, Callable[..., Law]] = {"st": _self_tuning, "pod": _pod}
+"""The laws known by name: the self-tuning add-on (``pi+st``), the lead-lag POD."""
 
 
 def _factory(spec: str) -> Callable[..., Any]:

@@ -41,8 +41,8 @@ pi+st: PI plus an add-on (composed by the driver, which feeds u)."""
 
 def plant_setting(setting: str) -> str:
     """The plant's own setting for a run's: every add-on variant (bridge.wire.ADDON_VARIANTS)
-    is pi+st to the plant."""
-    return "pi+st" if setting in ADDON_VARIANTS else setting
+    and every law as the add-on of pi (``pi+LAW``) is pi+st to the plant."""
+    return "pi+st" if setting in ADDON_VARIANTS or setting.startswith("pi+") else setting
 
 
 @dataclass(frozen=True)
@@ -617,6 +617,14 @@ class TwoAreaPlant:
         p78 = (self.measurement() if measured is None else measured)[dyn.A_P78]
         noise = 0.0 if self._source is None else self._source.meas_noise_pu
         return float(p78 + noise - self.p78_scheduled), 0.0, float(self.alg[dyn.A_U])
+
+    def outputs(self, x: np.ndarray, u: float = 0.0) -> np.ndarray:
+        """The algebraic outputs (dynamics.ALG_NAMES) at (x, u) on the intact network, for
+        linearisation (P78 is ``outputs(x, u)[dynamics.A_P78]``)."""
+        alg = np.zeros(dyn.N_ALG)
+        dyn.evaluate(x, self.params, self.Zc, self.tie_params, u, np.zeros_like(x),
+                     self._cwork.copy(), self.v_bus.copy(), np.zeros(5), alg)
+        return alg
 
     def f(self, x: np.ndarray, u: float = 0.0) -> np.ndarray:
         """The state derivative at (x, u), for linearisation and checks."""

@@ -53,7 +53,7 @@ def test_table2_smoke_writes_every_output(tmp_path):
     result = table2(tmp_path, scenarios=["I-A"], duration_s=10.0, workers=2, progress=False)
     rows = json.loads((tmp_path / "table2.json").read_text())
     assert [r["setting"] for r in rows] == ["none", "pi", "pi+st", "pi+st-fixed",
-                                            "pi+st-spec"]
+                                            "pi+st-spec", "pi+pod"]
     for row in rows:
         assert {"condition", "disturbance", "setting", "freq_hz", "damping_ratio"} <= set(row)
         assert row["condition"] == "I" and row["disturbance"] == "A"
@@ -64,8 +64,9 @@ def test_table2_smoke_writes_every_output(tmp_path):
     # and the self-tuning add-on in service (warm) more, as the fixed one does
     assert by["pi+st"] > by["pi"] + 0.03
     assert by["pi+st-fixed"] > by["pi"] + 0.03
+    assert by["pi+pod"] > by["pi"] + 0.03  # the lead-lag POD tuned at II damps I-A too
     csv_lines = (tmp_path / "table2.csv").read_text().splitlines()
-    assert len(csv_lines) == 6 and csv_lines[0].startswith("condition,disturbance,setting")
+    assert len(csv_lines) == 7 and csv_lines[0].startswith("condition,disturbance,setting")
     text = (tmp_path / "table2.md").read_text()
     assert "| I | I-A |" in text and "0.46 / 2.4" in text and "## Targets" in text
     names = sorted(p.name for p in result["figures"])

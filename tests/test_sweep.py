@@ -44,7 +44,8 @@ def _point(**params) -> SweepPoint:
     ({"axes": {"p78": [1]}}, "unknown axes"),
     ({"axes": {"p78_mw": [-5]}}, "out of range"),
     ({"axes": {"disturbance": ["Z"]}}, "is not one of"),
-    ({"axes": {"setting": ["pi", "pi+magic"]}}, "is not one of"),
+    ({"axes": {"setting": ["pi", "pi+magic"]}}, "law 'magic'"),
+    ({"axes": {"setting": ["pi", "magic"]}}, "is not one of"),
     ({"axes": {"tie_km": {"min": 300, "max": 200, "num": 3}}}, "must be below"),
     ({"axes": {"tie_km": {"min": 200, "max": 300}}}, "needs num"),
     ({"sampling": "lhs"}, "needs points"),
@@ -62,7 +63,7 @@ def test_a_bad_spec_is_refused_with_the_field_named(change, message):
 def test_grid_and_latin_hypercube_point_counts():
     grid = parse_spec({"axes": {"p78_mw": {"min": 200, "max": 400, "num": 3},
                                 "disturbance": ["A", "G"], "seed": [1, 2],
-                                "setting": ["pi", "pi+st-warm", "none"]}})
+                                "setting": ["pi", "pi+st-warm", "pi+pod"]}})
     assert len(cases(grid)) == 3 * 2 * 2
     assert len(points(grid, "v")) == 12 * 3
     lhs = parse_spec({"sampling": "lhs", "points": 50, "lhs_seed": 4,
@@ -88,7 +89,8 @@ def test_a_point_is_identified_by_its_parameters_run_settings_and_version():
 
 
 @pytest.mark.parametrize(("setting", "sweep_setting"),
-                         [("pi", "pi"), ("pi+st", "pi+st-warm"), ("pi+st-fixed", "pi+st-fixed")])
+                         [("pi", "pi"), ("pi+st", "pi+st-warm"), ("pi+st-fixed", "pi+st-fixed"),
+                          ("pi+pod", "pi+pod")])
 def test_a_point_gives_its_table_ii_row(setting, sweep_setting):
     """I-A as a sweep point whose window ends at 20 s: the lean stepping takes the same steps
     as the batch run behind Table II, so the mode estimate is the same."""

@@ -118,6 +118,33 @@ def _run_tune_pi(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_tune_pod(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--condition", default="II", help="I, II, III or IV (II)")
+    parser.add_argument("--target", type=positive_float, default=0.15,
+                        help="inter-area damping ratio to reach by the eigenvalues (0.15)")
+    parser.add_argument("--washout", type=positive_float, default=10.0,
+                        help="washout time constant, s (10)")
+    parser.add_argument("--out", type=Path, default=Path("runs/tune-pod"),
+                        help="output folder: pod.json (use: --law pod --law-param "
+                             "file=\"DIR/pod.json\")")
+
+
+def _run_tune_pod(args: argparse.Namespace) -> int:
+    from controller.pod import PodParams, save_params
+    from tools.studies.tune_pod import tune_pod
+
+    out = writable_dir(args.out)
+    result = tune_pod(args.condition, args.target, t_w=args.washout)
+    path = save_params(PodParams(**result["params"]), out / "pod.json",
+                       made_by="upfc-hil study tune-pod",
+                       **{k: v for k, v in result.items() if k != "params"})
+    print(json.dumps({k: result[k] for k in ("params", "open_loop", "residue",
+                                              "compensation_deg", "closed_loop",
+                                              "target_met")}, indent=2))
+    print(f"wrote {path} (use: --law pod --law-param file=\"{path}\")")
+    return 0 if result["target_met"] else 1
+
+
 def _add_delay(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default="I-A")
     parser.add_argument("--path", choices=("control", "measurement"), default="control",
@@ -214,6 +241,8 @@ STUDIES = (
      "parallel", _add_table2, _run_table2),
     ("tune-pi", "Nelder-Mead over the series PI gains at one condition (the paper's simplex, "
      "ref. [19])", _add_tune_pi, _run_tune_pi),
+    ("tune-pod", "the lead-lag POD tuned by the residue method on the linearised plant (the "
+     "inter-area damping target by the eigenvalues)", _add_tune_pod, _run_tune_pod),
     ("delay", "the add-on's delay margin: damping against an added control delay",
      _add_delay, _run_delay),
     ("commission", "commission an add-on at one condition: the self-tuning one commissions "

@@ -14,7 +14,7 @@ from bridge.entities import BATCH, legends
 from bridge.recording import save_columns
 from bridge.wire import ADDON_VARIANTS, CONTROL_STATUS, LAYOUT_TWO_AREA, SAMPLE_TIME_S
 from controller.addon import SelfTuningAddon
-from controller.laws import GuardedLaw
+from controller.laws import GuardedLaw, guarded
 from controller.profiles import make_addon
 from controller.self_tuning import SelfTuningController
 from emulator import dynamics as dyn
@@ -69,8 +69,9 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
              delay_seed: int = 1, meas_delay_s: float = 0.0, meas_jitter_s: float = 0.0,
              addon_model: dict | None = None, law: GuardedLaw | None = None
              ) -> SimulationResult:
-    """Run ``scenario`` under ``setting`` (none, pi, or an add-on variant of
-    ``controller.profiles.ADDON_VARIANTS``); the plant may be passed in already built.
+    """Run ``scenario`` under ``setting`` (none, pi, an add-on variant of
+    ``controller.profiles.ADDON_VARIANTS``, or pi+LAW: ``controller.laws``); the plant may be
+    passed in already built.
     ``st_params`` override the add-on's parameters, ``addon_model`` starts pi+st warm.
     ``delay_s`` (+ up to ``jitter_s``) delays each add-on control on its way to the plant,
     ``meas_delay_s`` (+ ``meas_jitter_s``) each measurement on its way to the add-on, as the
@@ -85,7 +86,9 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
     if late:
         raise ValueError(f"{scenario.name}: an event starts at {late[0]} s, not before the end "
                          f"of a {duration} s run")
-    if law is not None and setting != "pi":
+    if law is None and setting.startswith("pi+") and setting not in ADDON_VARIANTS:
+        law = guarded(setting[3:])  # pi+LAW
+    elif law is not None and setting != "pi":
         raise ValueError(f"a law is the add-on of the pi setting, got {setting!r} with it")
     plant = make_plant(scenario, "pi+st" if law else setting, dt) if plant is None else plant
     plant.reset()

@@ -10,14 +10,16 @@ import numpy as np
 
 from bridge.wire import ADDON_VARIANTS, LAYOUT_TWO_AREA, SAMPLE_TIME_S
 from controller.addon import SelfTuningAddon
+from controller.laws import GuardedLaw, guarded
 from controller.profiles import make_addon, warm_model
 from controller.self_tuning import SelfTuningController
 from emulator.two_area import TwoAreaPlant
 
-STUDY_SETTINGS = ("none", "pi", *ADDON_VARIANTS, "pi+st-warm")
+STUDY_SETTINGS = ("none", "pi", *ADDON_VARIANTS, "pi+st-warm", "pi+pod")
 """A study's settings: the plant's PI controls without (none) or with (pi) their add-on
-input, an add-on variant (pi+st from no model: it probes, then damps), or pi+st started warm
-from the model it commissioned itself at condition II (Table II's pi+st column)."""
+input, an add-on variant (pi+st from no model: it probes, then damps), pi+st started warm
+from the model it commissioned itself at condition II (Table II's pi+st column), or a law as
+the add-on (pi+pod: the lead-lag POD; pi+LAW: any ``controller.laws`` law)."""
 
 
 class Recorder:
@@ -63,15 +65,23 @@ def advance(plant: TwoAreaPlant, ctl, until_s: float, rec: Recorder) -> bool:
     return True
 
 
+def is_law_setting(setting: str) -> bool:
+    """pi+LAW: a ``controller.laws`` law as the add-on (not an add-on variant)."""
+    return setting.startswith("pi+") and setting not in (*ADDON_VARIANTS, "pi+st-warm")
+
+
 def study_addon(setting: str, overrides: dict | None = None, warm: dict | None = None
-                ) -> SelfTuningAddon | SelfTuningController | None:
+                ) -> SelfTuningAddon | SelfTuningController | GuardedLaw | None:
     """The add-on of a study ``setting`` (None for none and pi); ``overrides`` are the
     self-tuning add-on's parameters (pi+st and its warm start), ``warm`` the warm start's
     model (default: the packaged one)."""
-    if setting not in STUDY_SETTINGS:
-        raise ValueError(f"setting must be one of {STUDY_SETTINGS}, got {setting!r}")
+    if setting not in STUDY_SETTINGS and not is_law_setting(setting):
+        raise ValueError(f"setting must be one of {STUDY_SETTINGS} or pi+LAW, got "
+                         f"{setting!r}")
     if setting in ("none", "pi"):
         return None
+    if is_law_setting(setting):
+        return guarded(setting[3:])
     if setting == "pi+st-warm":
         return make_addon(LAYOUT_TWO_AREA, "pi+st", overrides,
                           model=warm_model() if warm is None else warm)

@@ -11,7 +11,8 @@ Settings, paired on the same realisation of the ambient processes:
 - ``pi+st``: the self-tuning add-on from no model (it probes, then damps);
 - ``pi+st-warm``: the same add-on started from the model it commissioned itself at II;
 - ``oracle``: the same law on a model the add-on's identifier fitted offline at the case's
-  own condition (60 s of probing without ambient), never re-identified.
+  own condition (60 s of probing without ambient), never re-identified;
+- ``pi+pod``: the conventional lead-lag POD tuned at condition II (``controller/pod.py``).
 
 Runs share work: one quiet run per (condition, seed, setting) to the end of the longest quiet
 time, snapshots at each disturbance instant, and each disturbance run from its snapshot.
@@ -43,7 +44,7 @@ from tools.analysis.ringdown import RingdownError, analyse, dominant_mode
 from tools.drivers.stepping import Recorder, advance, study_addon
 from tools.studies.engine import Engine
 
-SETTINGS = ("pi", "pi+st-fixed", "pi+st", "pi+st-warm", "oracle")
+SETTINGS = ("pi", "pi+st-fixed", "pi+st", "pi+st-warm", "oracle", "pi+pod")
 OPEN_CASE = "open+"
 """Disturbance label prefix of the line-out cases (``open+A``: 7-8b out, then fault A)."""
 SATURATED = 0.549

@@ -13,7 +13,7 @@
     start_s = [1.0]                          # when the disturbance comes
     load_model = ["impedance"]               # or "current-p"
     seed = [1, 2]                            # ambient excitation on, this seed (left out: off)
-    setting = ["pi", "pi+st-warm"]           # tools.drivers.stepping.STUDY_SETTINGS
+    setting = ["pi", "pi+st-warm", "pi+pod"] # tools.drivers.stepping.STUDY_SETTINGS, pi+LAW
 
     [run]
     dt = 0.001
@@ -42,9 +42,10 @@ from typing import Any
 
 import numpy as np
 
+from controller.laws import LawError, make_law
 from emulator.scenarios import DISTURBANCES
 from emulator.two_area import LOAD_MODELS
-from tools.drivers.stepping import STUDY_SETTINGS
+from tools.drivers.stepping import STUDY_SETTINGS, is_law_setting
 
 DEFAULT_PARAMS: dict[str, Any] = {"p78_mw": 300.0, "tie_km": 250.0, "disturbance": "A",
                                   "start_s": 1.0, "load_model": "impedance", "seed": None,
@@ -111,8 +112,15 @@ def _check_value(axis: str, value: Any) -> Any:
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
             raise SweepSpecError(f"{where}: ambient seeds are integers >= 0, got {value!r}")
         return value
+    if axis == "setting" and isinstance(value, str) and is_law_setting(value):
+        try:  # pi+LAW: a law that cannot be made fails here, not on every worker
+            make_law(value[3:])
+        except LawError as exc:
+            raise SweepSpecError(f"{where}: {exc}") from None
+        return value
     if value not in known:
-        raise SweepSpecError(f"{where}: {value!r} is not one of {', '.join(known)}")
+        raise SweepSpecError(f"{where}: {value!r} is not one of {', '.join(known)}"
+                             f"{' or pi+LAW' if axis == 'setting' else ''}")
     return value
 
 

@@ -28,8 +28,9 @@ from tools.studies.runs import (
 )
 
 SETTINGS = ("none", "pi", "pi+st")
-"""The settings the Table II targets order; the table adds pi+st-fixed and pi+st-spec."""
-EXTRA_ADDONS = ("pi+st-fixed", "pi+st-spec")
+"""The settings the Table II targets order; the table adds pi+st-fixed, pi+st-spec and the
+lead-lag POD (pi+pod, tuned at condition II: ``upfc-hil study tune-pod``)."""
+EXTRA_ADDONS = ("pi+st-fixed", "pi+st-spec", "pi+pod")
 TUNED_LABEL = "pi-tuned"
 """The extra Table II column: ``pi`` with the gains found by ``tune-pi``."""
 PAPER_TABLE_II: dict[str, dict[str, Any]] = {

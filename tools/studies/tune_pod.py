@@ -1,0 +1,169 @@
+"""``upfc-hil study tune-pod``: the lead-lag POD tuned by the residue method on the linearised
+plant, as a utility would tune one.
+
+1. Linearise the plant under ``pi`` with the add-on input u at the condition's operating point:
+   x' = A x + B u, and the add-on's input y = P78 deviation = C x + D u.
+2. The inter-area mode lambda (the lowest electromechanical mode) and its residue from u to
+   y, R = (C v)(w B) (v, w: its right and left eigenvectors).
+3. Phase compensation: the two lead-lag stages give together the angle that turns R G(lambda)
+   to 180 degrees (the eigenvalue moves straight left), after the washout's lead and the
+   sample-and-hold's lag (Ts / 2); a compensation beyond 120 degrees flips the gain's sign
+   instead.
+4. The gain: the smallest |k| whose closed loop (the plant discretised at Ts with a zero-order
+   hold, the POD as its kernel runs, the measurement taken before each new control as the
+   drivers take it) damps the inter-area mode by at least the target, every other
+   eigenvalue inside the unit circle (but the angle reference's z = 1). The mode is followed
+   continuously as k grows.
+"""
+
+import math
+import time
+from dataclasses import asdict
+
+import numpy as np
+
+from bridge.wire import SAMPLE_TIME_S
+from controller.pod import PodParams, pod_state_space
+from emulator import dynamics as dyn
+from emulator.modes import electromechanical_modes, jacobian
+from emulator.scenarios import CONDITIONS
+from emulator.two_area import TwoAreaPlant
+
+DEFAULT_TARGET = 0.15
+"""The issue's target: inter-area damping of at least 15 % at condition II, by eigenvalues."""
+WASHOUT_S = 10.0
+MAX_STAGE_DEG = 60.0
+GAINS = np.logspace(-3, 1.5, 300)
+
+
+def linearise(condition: str = "II", dt: float = 1e-3) -> dict:
+    """A, B, C, D of the plant under pi with the add-on input, and its inter-area mode."""
+    plant = TwoAreaPlant(CONDITIONS[condition], "pi+st", dt)
+    x0 = plant.x0.copy()
+    A = jacobian(lambda x: plant.f(x, 0.0), x0)
+    du = 1e-4
+    B = (plant.f(x0, du) - plant.f(x0, -du)) / (2 * du)
+    C = jacobian(lambda x: plant.outputs(x, 0.0)[dyn.A_P78:dyn.A_P78 + 1], x0)[0]
+    D = float((plant.outputs(x0, du)[dyn.A_P78] - plant.outputs(x0, -du)[dyn.A_P78])
+              / (2 * du))
+    names = [g.name for g in plant.network.generators]
+    modes = electromechanical_modes(A, names)
+    inter_area = min(modes, key=lambda m: m.freq_hz)
+    return {"A": A, "B": B, "C": C, "D": D, "mode": inter_area, "names": names}
+
+
+def residue(lin: dict) -> complex:
+    """The inter-area mode's residue from the add-on input to P78."""
+    eigenvalues, right = np.linalg.eig(lin["A"])
+    i = int(np.argmin(np.abs(eigenvalues - lin["mode"].eigenvalue)))
+    left = np.linalg.inv(right)
+    return complex((lin["C"] @ right[:, i]) * (left[i] @ lin["B"]))
+
+
+def lead_lag(phase_rad: float, omega: float) -> tuple[float, float]:
+    """(T1, T2) of one stage giving ``phase_rad`` at ``omega`` (its maximum there)."""
+    s = math.sin(phase_rad)
+    alpha = (1 - s) / (1 + s)
+    t1 = 1.0 / (omega * math.sqrt(alpha))
+    return t1, alpha * t1
+
+
+def discrete_plant(lin: dict, ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """The plant under a zero-order hold at ``ts``: x[k+1] = Ad x[k] + Bd u[k]."""
+    from scipy.linalg import expm
+
+    n = lin["A"].shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n] = lin["A"]
+    M[:n, n] = lin["B"]
+    E = expm(M * ts)
+    return E[:n, :n], E[:n, n]
+
+
+def closed_loop(lin: dict, discrete: tuple[np.ndarray, np.ndarray], p: PodParams
+                ) -> np.ndarray:
+    """Eigenvalues (z) of plant + POD: y[k] = C x[k] + D u[k-1] (the measurement before the
+    new control, as the drivers take it), u[k] = POD(y[k]) at once."""
+    Ad, Bd = discrete
+    Ap, Bp, Cp, Dp = pod_state_space(p)
+    C, D = lin["C"], lin["D"]
+    n, m = Ad.shape[0], Ap.shape[0]
+    # state [x, u_prev, z]; u = Cp z + Dp (C x + D u_prev)
+    u_row = np.concatenate([Dp * C, [Dp * D], Cp])
+    y_row = np.concatenate([C, [D], np.zeros(m)])
+    M = np.zeros((n + 1 + m, n + 1 + m))
+    M[:n, :n] = Ad
+    M[:n] += np.outer(Bd, u_row)
+    M[n] = u_row
+    M[n + 1:, n + 1:] = Ap
+    M[n + 1:] += np.outer(Bp, y_row)
+    return np.linalg.eigvals(M)
+
+
+def spectral_radius(z: np.ndarray) -> float:
+    """The largest |z| but the angle reference's z = 1 (no infinite bus: the machines'
+    common angle is a pure integrator)."""
+    return float(np.max(np.abs(z[np.abs(z - 1.0) > 1e-6])))
+
+
+def _follow(z: np.ndarray, previous: complex, ts: float) -> complex:
+    s = np.log(z.astype(complex)) / ts
+    s = s[s.imag > 0]
+    return complex(s[np.argmin(np.abs(s - previous))])
+
+
+def _damping(s: complex) -> float:
+    return -s.real / abs(s)
+
+
+def tune_pod(condition: str = "II", target: float = DEFAULT_TARGET, ts: float = SAMPLE_TIME_S,
+             t_w: float = WASHOUT_S, u_max: float = 0.55) -> dict:
+    """The tuned POD's parameters and what its eigenvalues say (``DEFAULT_TARGET``)."""
+    if condition not in CONDITIONS:
+        raise ValueError(f"unknown condition {condition!r}; conditions: {list(CONDITIONS)}")
+    started = time.perf_counter()
+    lin = linearise(condition)
+    lam = lin["mode"].eigenvalue
+    omega = abs(lam.imag)
+    r = residue(lin)
+    washout_phase = math.atan2(1.0, omega * t_w)
+    needed = math.pi - math.atan2(r.imag, r.real) - washout_phase + omega * ts / 2
+    needed = math.atan2(math.sin(needed), math.cos(needed))
+    sign = 1.0
+    if abs(needed) > math.radians(2 * MAX_STAGE_DEG):
+        sign = -1.0
+        needed -= math.copysign(math.pi, needed)
+    t1, t2 = lead_lag(needed / 2, omega)
+    discrete = discrete_plant(lin, ts)
+    mode = lam
+    trace = []
+    chosen = None
+    for k in GAINS:
+        p = PodParams(k=sign * float(k), t_w=t_w, t1=t1, t2=t2, u_max=u_max, ts=ts)
+        z = closed_loop(lin, discrete, p)
+        mode = _follow(z, mode, ts)
+        radius = spectral_radius(z)
+        stable = radius < 1.0
+        trace.append({"k": p.k, "damping_ratio": _damping(mode), "freq_hz": mode.imag
+                      / (2 * math.pi), "stable": stable, "max_abs_z": radius})
+        if chosen is None and stable and _damping(mode) >= target:
+            chosen = (p, mode, radius)
+    met = chosen is not None
+    if chosen is None:  # the best stable damping there is
+        best = max((t for t in trace if t["stable"]), key=lambda t: t["damping_ratio"])
+        p = PodParams(k=best["k"], t_w=t_w, t1=t1, t2=t2, u_max=u_max, ts=ts)
+        chosen = (p, complex(-best["damping_ratio"], 1.0), best["max_abs_z"])
+    params, closed, max_z = chosen
+    open_mode = lin["mode"]
+    return {"condition": condition, "target_damping": target, "target_met": met,
+            "params": asdict(params),
+            "open_loop": {"freq_hz": open_mode.freq_hz, "damping_ratio": open_mode.damping_ratio,
+                          "participants": list(open_mode.participants)},
+            "residue": {"magnitude": abs(r), "angle_deg": math.degrees(math.atan2(r.imag,
+                                                                                  r.real))},
+            "compensation_deg": math.degrees(needed), "gain_sign": sign,
+            "closed_loop": {"freq_hz": closed.imag / (2 * math.pi) if met else None,
+                            "damping_ratio": _damping(closed) if met else
+                            max(t["damping_ratio"] for t in trace if t["stable"]),
+                            "max_abs_z": max_z},
+            "gain_trace": trace[::10], "wall_s": time.perf_counter() - started}
