@@ -2,10 +2,10 @@
 
 import argparse
 
-from bridge.wire import ADDON_VARIANTS
 from tools.cli.arguments import (
     add_ambient_arguments,
     add_process_arguments,
+    controller_setting,
     options_from,
     positive_float,
     positive_int,
@@ -27,10 +27,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--watchdog-periods", type=positive_int, default=3,
                         help="controller periods without a valid control before the "
                              "add-on input returns to 0")
-    parser.add_argument("--controller", choices=("none", "pi", *ADDON_VARIANTS),
-                        default="pi+st",
+    parser.add_argument("--controller", type=controller_setting, default="pi+st",
+                        metavar="none|pi|pi+st|pi+st-fixed|pi+st-spec|pi+pod|pi+LAW",
                         help="UPFC control setting of the plant (the add-on comes over "
-                             "the wire; every pi+st variant is PI plus the add-on input)")
+                             "the wire; every pi+ setting is PI plus the add-on input)")
     add_ambient_arguments(parser)
     parser.add_argument("--seed", type=int, default=1, help="SISO noise seed")
     parser.add_argument("--delay", type=float, default=0.0, metavar="S",
