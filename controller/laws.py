@@ -42,6 +42,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from bridge.documents import read_document
 from bridge.wire import CONTROL_STATUS, SAMPLE_TIME_S
 
 HOLD_SAMPLES = 3
@@ -145,12 +146,7 @@ def parse_law_param(text: str) -> tuple[str, Any]:
 
 def load_law_file(path: Path) -> tuple[str, dict[str, Any]]:
     """A law file (TOML): ``law = "NAME or module:factory"`` and a ``[params]`` table."""
-    try:
-        spec = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise LawError(f"cannot read law file {path}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise LawError(f"law file {path} is not valid TOML: {exc}") from None
+    spec = read_document(path, "law file", LawError, "toml")
     unknown = set(spec) - {"law", "params"}
     if unknown or not isinstance(spec.get("law"), str) \
             or not isinstance(spec.get("params", {}), dict):

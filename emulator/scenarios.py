@@ -27,10 +27,10 @@ G2 (G3 is the slack). Disturbance B, "2-phase fault", is taken as two-phase-to-g
 the phase-phase one). Every disturbance starts at 1.0 s.
 """
 
-import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from bridge.documents import read_document
 from emulator.ambient import Ambient, AmbientError, parse_ambient
 from emulator.faults import FAULT_TYPES
 from emulator.two_area import Condition
@@ -205,11 +205,5 @@ def load_scenario(name_or_path: str) -> Scenario:
     """A built-in name, or the path of a JSON scenario file."""
     path = Path(name_or_path)
     if path.suffix == ".json" or path.exists():
-        try:
-            spec = json.loads(path.read_text())
-        except OSError as exc:
-            raise ScenarioError(f"cannot read scenario file {path}: {exc.strerror}") from None
-        except json.JSONDecodeError as exc:
-            raise ScenarioError(f"scenario file {path} is not valid JSON: {exc}") from None
-        return parse_scenario(spec)
+        return parse_scenario(read_document(path, "scenario file", ScenarioError, "json"))
     return builtin(name_or_path)

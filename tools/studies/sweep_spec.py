@@ -35,13 +35,13 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from bridge.documents import read_document
 from controller.laws import LawError, make_law
 from emulator.scenarios import DISTURBANCES
 from emulator.two_area import LOAD_MODELS
@@ -233,13 +233,7 @@ def _figures(raw: dict, axes: dict, settings: list[str], baseline: str) -> dict:
 
 
 def load_spec(path: Path) -> SweepSpec:
-    try:
-        source = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise SweepSpecError(f"cannot read sweep spec {path}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepSpecError(f"sweep spec {path} is not valid TOML: {exc}") from None
-    return parse_spec(source)
+    return parse_spec(read_document(path, "sweep spec", SweepSpecError, "toml"))
 
 
 def _grid_values(spec: Any) -> list:
