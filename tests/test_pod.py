@@ -61,6 +61,14 @@ def test_tune_pod_reaches_the_target_and_is_the_packaged_pod():
         assert getattr(packaged, name) == pytest.approx(value, rel=1e-9), name
 
 
+def test_an_unreachable_target_gives_the_best_stable_pod_and_says_so():
+    result = tune_pod("II", target=0.9)
+    assert not result["target_met"]
+    best = result["closed_loop"]["damping_ratio"]
+    assert DEFAULT_TARGET < best < 0.9 and result["closed_loop"]["max_abs_z"] < 1.0
+    assert result["params"]["k"] > load_params().k
+
+
 def test_the_tuned_pod_damps_the_nonlinear_plant_as_its_eigenvalues_say():
     """II-C, 20 s: the matrix pencil on P78 finds the damping the linear design gave."""
     scenario = builtin("II-C")

@@ -137,33 +137,25 @@ def tune_pod(condition: str = "II", target: float = DEFAULT_TARGET, ts: float = 
     discrete = discrete_plant(lin, ts)
     mode = lam
     trace = []
-    chosen = None
     for k in GAINS:
         p = PodParams(k=sign * float(k), t_w=t_w, t1=t1, t2=t2, u_max=u_max, ts=ts)
         z = closed_loop(lin, discrete, p)
         mode = _follow(z, mode, ts)
         radius = spectral_radius(z)
-        stable = radius < 1.0
         trace.append({"k": p.k, "damping_ratio": _damping(mode), "freq_hz": mode.imag
-                      / (2 * math.pi), "stable": stable, "max_abs_z": radius})
-        if chosen is None and stable and _damping(mode) >= target:
-            chosen = (p, mode, radius)
-    met = chosen is not None
-    if chosen is None:  # the best stable damping there is
-        best = max((t for t in trace if t["stable"]), key=lambda t: t["damping_ratio"])
-        p = PodParams(k=best["k"], t_w=t_w, t1=t1, t2=t2, u_max=u_max, ts=ts)
-        chosen = (p, complex(-best["damping_ratio"], 1.0), best["max_abs_z"])
-    params, closed, max_z = chosen
+                      / (2 * math.pi), "stable": radius < 1.0, "max_abs_z": radius})
+    stable = [t for t in trace if t["stable"]]
+    reaching = [t for t in stable if t["damping_ratio"] >= target]
+    # the smallest gain that reaches the target, else the best stable damping there is
+    pick = reaching[0] if reaching else max(stable, key=lambda t: t["damping_ratio"])
+    params = PodParams(k=pick["k"], t_w=t_w, t1=t1, t2=t2, u_max=u_max, ts=ts)
     open_mode = lin["mode"]
-    return {"condition": condition, "target_damping": target, "target_met": met,
+    return {"condition": condition, "target_damping": target, "target_met": bool(reaching),
             "params": asdict(params),
             "open_loop": {"freq_hz": open_mode.freq_hz, "damping_ratio": open_mode.damping_ratio,
                           "participants": list(open_mode.participants)},
             "residue": {"magnitude": abs(r), "angle_deg": math.degrees(math.atan2(r.imag,
                                                                                   r.real))},
             "compensation_deg": math.degrees(needed), "gain_sign": sign,
-            "closed_loop": {"freq_hz": closed.imag / (2 * math.pi) if met else None,
-                            "damping_ratio": _damping(closed) if met else
-                            max(t["damping_ratio"] for t in trace if t["stable"]),
-                            "max_abs_z": max_z},
+            "closed_loop": {k: pick[k] for k in ("freq_hz", "damping_ratio", "max_abs_z")},
             "gain_trace": trace[::10], "wall_s": time.perf_counter() - started}
