@@ -203,10 +203,17 @@ class GuardedLaw:
         self._in_a_row = 0
         self._reported: set[str] = set()
         self._report = report or (lambda text: print(text, file=sys.stderr, flush=True))
+        self._diagnostics = self._read_diagnostics()
 
     def step(self, y: float, y_ref: float = 0.0, u_applied: float | None = None,
              measurement: np.ndarray | None = None) -> float:
         """One sample of the law, or its last good control / 0 when it fails."""
+        u = self._guarded_step(y, y_ref, u_applied, measurement)
+        self._diagnostics = self._read_diagnostics()
+        return u
+
+    def _guarded_step(self, y: float, y_ref: float, u_applied: float | None,
+                      measurement: np.ndarray | None) -> float:
         self.samples += 1
         started = time.perf_counter()
         reason, detail = None, ""
@@ -246,6 +253,7 @@ class GuardedLaw:
 
     def reset(self) -> None:
         self.law.reset()
+        self._diagnostics = self._read_diagnostics()
         self._last = 0.0
         self._in_a_row = 0
         self.status_code = ACTIVE
@@ -254,8 +262,7 @@ class GuardedLaw:
     def status(self) -> str:
         return CONTROL_STATUS[self.status_code]
 
-    def diagnostics(self) -> dict[str, float]:
-        """The law's named figures now (empty when it has none)."""
+    def _read_diagnostics(self) -> dict[str, float]:
         call = getattr(self.law, "diagnostics", None)
         if call is None:
             return {}
@@ -264,13 +271,18 @@ class GuardedLaw:
         except Exception as exc:
             return {"diagnostics_failed": math.nan, f"error: {exc}": math.nan}
 
+    def diagnostics(self) -> dict[str, float]:
+        """The law's named figures after the last sample (empty when it has none): read once
+        a sample, however many of the drivers' attributes use them."""
+        return self._diagnostics
+
     @property
     def alpha(self) -> float:
-        return self.diagnostics().get("alpha", math.nan)
+        return self._diagnostics.get("alpha", math.nan)
 
     @property
     def mode(self) -> tuple[float, float]:
-        d = self.diagnostics()
+        d = self._diagnostics
         return d.get("freq_hz", math.nan), d.get("damping_ratio", math.nan)
 
     def events(self) -> list[str]:
@@ -283,7 +295,7 @@ class GuardedLaw:
     @property
     def counters(self) -> dict[str, Any]:
         return {"law": self.name, "samples": self.samples, "law_failures": dict(self.failures),
-                "held": self.held, "zeroed": self.zeroed, "diagnostics": self.diagnostics()}
+                "held": self.held, "zeroed": self.zeroed, "diagnostics": self._diagnostics}
 
 
 def guarded(spec: str, params: dict[str, Any] | None = None,

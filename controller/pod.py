@@ -111,6 +111,11 @@ class LeadLagPod:
         return {"washout_state": float(self._state[0]), "u": self._u}
 
 
+def warm_up() -> None:
+    """Compile or load the POD's kernel (before a paced process says it is ready)."""
+    LeadLagPod(PodParams(k=0.0, t_w=1.0, t1=1.0, t2=1.0)).step(0.0, 0.0, 0.0, np.empty(0))
+
+
 def save_params(params: PodParams, path: Path, **made: Any) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"kind": POD_KIND, "params": asdict(params), **made},

@@ -57,6 +57,7 @@ from bridge.wire import (
     FrameDecoder,
     encode_ctrl,
 )
+from controller import pod
 from controller.addon import SelfTuningAddon, load_model, save_model
 from controller.laws import GuardedLaw, law_choice, make_law
 from controller.profiles import addon_overrides, make_addon
@@ -126,10 +127,11 @@ def check_options(options: ControllerOptions) -> None:
 
 
 def warm_up_kernels(addon: str) -> None:
-    """Compile or load the controller's kernels for every plant (before the process says it
-    is ready)."""
+    """Compile or load the controller's kernels for every plant and the built-in POD law
+    (before the process says it is ready: not on the first sample, against its deadline)."""
     make_addon(LAYOUT_SISO).step(0.0)
     make_addon(LAYOUT_TWO_AREA, addon).step(0.0)
+    pod.warm_up()
 
 
 class ControllerProcess(PacedProcess[ControllerOptions]):

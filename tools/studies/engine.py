@@ -50,13 +50,15 @@ def check_version(expected: str) -> None:
 
 def warm_kernels() -> None:
     """Load (or compile) every kernel a batch run calls: the plant's step and run kernels,
-    its measurement, both add-on kinds."""
+    its measurement, both add-on kinds, the POD."""
     from bridge.wire import LAYOUT_TWO_AREA
+    from controller import pod
     from controller.profiles import make_addon, warm_model
     from emulator.scenarios import CONDITIONS
     from emulator.two_area import TwoAreaPlant
     from tools.drivers.stepping import Recorder, advance
 
+    pod.warm_up()
     plant = TwoAreaPlant(CONDITIONS["II"], "pi+st", 1e-3)
     plant.reset()
     plant.step()
