@@ -56,7 +56,10 @@ class NewestFrame:
 
     def __init__(self, session: zenoh.Session, key: str, decoder: FrameDecoder,
                  keep_all: bool = False,
-                 check: Callable[[Frame], str | None] | None = None) -> None:
+                 check: Callable[[Frame], str | None] | None = None,
+                 resolve: Callable[[Frame], Frame] | None = None) -> None:
+        """``check`` rejects a frame with a reason of the caller's; ``resolve`` rewrites an
+        accepted one before it is stored (the emulator: a control answering a PMU frame)."""
         self.decoder = decoder
         self.newest: Frame | None = None
         self.newest_sample: Frame | None = None
@@ -74,6 +77,7 @@ class NewestFrame:
         self._taken = True
         """The newest frame was taken (or there is none)."""
         self._check = check
+        self._resolve = resolve
         self._lock = threading.Lock()
         # on Zenoh's own receive thread (not the default extra Python thread): one thread
         # hop less between the socket and the waiting loop
@@ -87,6 +91,8 @@ class NewestFrame:
             frame = self.decoder.decode(sample.payload.to_bytes(), self._check)
             if frame is None:
                 return
+            if self._resolve is not None:
+                frame = self._resolve(frame)
             self.arrived_ns = time.monotonic_ns()
             if self.queue is None and not self._taken:
                 self.superseded += 1

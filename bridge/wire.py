@@ -69,6 +69,14 @@ allowed, commissioning by probing, model in service, identifier held around a di
 re-identifying with the law in service). Codes 4-8 were added with the self-tuning add-on;
 the frame layout did not change."""
 
+ANSWERS_BY_STAMP = 1 << 63
+"""A control frame's ``answers`` with this bit set answers the emulator's IEEE C37.118 data
+frame whose timestamp (microseconds since 1970) is the low 63 bits, not a measurement frame's
+sequence: a controller fed by the PMU stream (``controller --pdc``) has no sequence to quote.
+The emulator accounts it against the sample measurement of that instant, as if it answered
+that frame (loop latency, lockstep); a timestamp it never sent is ``unknown_answer``, as a
+sequence never sent is."""
+
 REJECT_REASONS = ("size", "magic", "version", "kind", "nonfinite", "range", "duplicate",
                   "out_of_order", "unknown_answer")
 

@@ -60,6 +60,7 @@ from bridge.wire import (
 from controller import pod
 from controller.addon import SelfTuningAddon, load_model, save_model
 from controller.laws import GuardedLaw, law_choice, make_law
+from controller.pdc import PdcClosedError, PdcInput
 from controller.profiles import addon_overrides, make_addon
 from controller.self_tuning import SelfTuningController
 
@@ -99,6 +100,12 @@ class ControllerOptions(ProcessOptions):
     path.py:factory), with its ``law_param`` (key=value) or a ``law_file``."""
     law_param: list[str] = field(default_factory=list)
     law_file: Path | None = None
+    pdc: str | None = None
+    """Sample on an IEEE C37.118.2 stream at this tcp/HOST:PORT (``controller.pdc``)."""
+    pdc_signal: str = "P78"
+    pdc_scale: float = 0.01
+    pdc_applied: str | None = "UADD"
+    pdc_idcode: int = 1
 
 
 @dataclass(slots=True)
@@ -176,6 +183,10 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         self.emulator_restarts = 0
         self.emulator_stalls = 0
         """Silences after which the same emulator published on (not a restart)."""
+        self.last_u = 0.0
+        self.pdc = None if options.pdc is None else PdcInput(
+            options.pdc, options.pdc_signal, options.pdc_scale, options.pdc_applied,
+            options.pdc_idcode)
 
     def _overrides(self, layout: int) -> dict:
         o = self.options
@@ -202,7 +213,7 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         """Step the controller on ``frame`` and publish; returns (t_computed, t_published)."""
         ctl = self._controller_for(frame)
         y, y_ref, u_applied = frame.values[:3]
-        u = ctl.step(y, y_ref, u_applied, np.asarray(frame.values[3:]))
+        u = self.last_u = ctl.step(y, y_ref, u_applied, np.asarray(frame.values[3:]))
         computed = time.monotonic_ns()
         status = ctl.status_code
         alpha = ctl.alpha  # a law without a pole shift has none: 0 on the wire
@@ -237,6 +248,9 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         self.telemetry.add("controller/status", t, wall_s, float(status))
 
     def _session(self, session: zenoh.Session) -> None:
+        if self.pdc is not None:
+            self._session_pdc(session, self.pdc)
+            return
         o = self.options
         lockstep = o.mode == "lockstep"
         self.ctrl_pub = realtime_publisher(session, self.keys.ctrl, lossless=lockstep)
@@ -263,6 +277,63 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         token.undeclare()
         events.undeclare()
         measurements.undeclare()
+
+    def _session_pdc(self, session: zenoh.Session, source: PdcInput) -> None:
+        """Fed by a PMU stream: every data frame is a sample, answered as it arrives (in
+        lockstep and real time alike: the PMU paces the loop); the control goes out over
+        Zenoh as usual."""
+        o = self.options
+        self.ctrl_pub = realtime_publisher(session, self.keys.ctrl,
+                                           lossless=o.mode == "lockstep")
+        emulator = PeerWatch(session, self.keys.alive("emulator"))
+        events = session.declare_subscriber(self.keys.event, self._on_event)
+        warm_up_kernels(o.addon)
+        try:
+            # the stream on before the token: in lockstep the emulator starts on it
+            source.open(o.wait_peer, self.stop.is_set)
+        except ConnectionError as exc:
+            raise PeerMissingError(f"PDC: {exc}") from None
+        self._go_realtime()
+        token = session.liveliness().declare_token(self.keys.alive("controller"))
+        assert source.config is not None, "open() waits for the configuration"
+        print(f"controller: {o.mode}, fed by the C37.118 stream at {o.pdc} (IDCODE "
+              f"{source.idcode}, {source.config.rate} frames/s, signal {o.pdc_signal}), "
+              f"deadline {o.deadline * 1e3:g} ms", flush=True)
+        self.started_ns = time.monotonic_ns()
+        try:
+            self._run_pdc(source, emulator)
+        finally:
+            source.close()
+            token.undeclare()
+            events.undeclare()
+
+    def _run_pdc(self, source: PdcInput, emulator: PeerWatch) -> None:
+        last = time.monotonic_ns()
+        deadline_ns = self.options.deadline * 1e9
+        while not (self.stop.is_set() or self.emulator_stopped or self._duration_over()):
+            try:
+                frames = source.samples(0.05)
+            except PdcClosedError as exc:
+                print(f"controller: {exc}; stopping", flush=True)
+                self.silent_stop = True
+                return
+            if not frames:
+                if (time.monotonic_ns() - last) / 1e9 > self.options.wait_peer or \
+                        (emulator.gone.is_set() and emulator.appearances):
+                    self.silent_stop = True
+                    return
+                continue
+            last = time.monotonic_ns()
+            for frame in frames:
+                self.cycles += 1
+                start = time.monotonic_ns()
+                computed, published = self._answer(frame, self.wall_s(start))
+                source.last_u = self.last_u
+                self.timing["measurement_age"].add((start - frame.send_ns) / 1e3)
+                self.timing["compute"].add((computed - start) / 1e3)
+                self.timing["publish"].add((published - computed) / 1e3)
+                self.deadline.add(published - frame.send_ns > deadline_ns)
+            self._maybe_flush()
 
     def _on_event(self, sample: zenoh.Sample) -> None:
         frame = self.event_decoder.decode(sample.payload.to_bytes())
@@ -447,6 +518,7 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
             "stopped_by": self.stop.signal_name or ("emulator silent" if self.silent_stop
                                                     else "end"),
             "realtime_warnings": self.warnings,
+            "pdc": None if self.pdc is None else self.pdc.counters(),
         }
 
     def _addon_summary(self) -> dict | None:

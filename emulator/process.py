@@ -21,14 +21,16 @@ Lockstep: at every controller sample the emulator publishes the measurement and 
 control that answers it; the trajectory equals the batch run's bit for bit.
 """
 
+import math
 import queue
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import zenoh
 
+from bridge.c37118 import parse_address
 from bridge.clock import PacingClock
 from bridge.delay import DelayLine
 from bridge.entities import EMULATOR, legends
@@ -45,6 +47,7 @@ from bridge.runtime import (
 from bridge.session import realtime_publisher
 from bridge.stats import OutputError, Timings
 from bridge.wire import (
+    ANSWERS_BY_STAMP,
     EVENT_NAMES,
     EVENT_OVERRUN_REANCHOR,
     EVENT_SCENARIO,
@@ -64,6 +67,7 @@ from bridge.wire import (
     encode_meas,
 )
 from emulator import dynamics as dyn
+from emulator.pmu import PmuServer, Sample, channels, is_loopback
 from emulator.scenarios import load_scenario, with_ambient
 from emulator.siso_rig import SisoRig
 from emulator.two_area import TwoAreaPlant, plant_setting
@@ -109,6 +113,12 @@ class EmulatorOptions(ProcessOptions):
     meas_delay: float = 0.0
     """Added transport delay of each published measurement (plant seconds)."""
     meas_delay_jitter: float = 0.0
+    pmu: str | None = None
+    """Serve the plant's phasors over IEEE C37.118.2 at this tcp/HOST:PORT (emulator.pmu)."""
+    pmu_rate: int = 50
+    pmu_idcode: int = 1
+    pmu_epoch: float | None = None
+    """Unix seconds of plant time 0 in the PMU's timestamps (None: the loop's UTC start)."""
 
 
 def build_plant(options: EmulatorOptions):
@@ -133,6 +143,9 @@ class Outbox:
         self.layout = layout
         self.meas_delay = meas_delay
         self.sent_ns: dict[int, int] = {}
+        self.stamps: dict[int, int] = {}
+        """The sample measurements also sent as PMU data frames: timestamp (us) -> sequence
+        (a control answering a data frame: ``bridge.wire.ANSWERS_BY_STAMP``)."""
         self.meas_seq = 0
         self.event_seq = 0
         self._first_values: tuple | None = None
@@ -145,7 +158,25 @@ class Outbox:
 
     def check(self, frame: Frame) -> str | None:
         """The control frames' check (``FrameDecoder.decode``)."""
-        return None if frame.answers in self.sent_ns else "unknown_answer"
+        return None if self._answered(frame.answers) in self.sent_ns else "unknown_answer"
+
+    def _answered(self, answers: int) -> int:
+        if answers & ANSWERS_BY_STAMP:
+            return self.stamps.get(answers & ~ANSWERS_BY_STAMP, -1)
+        return answers
+
+    def resolve(self, frame: Frame) -> Frame:
+        """A control answering a PMU data frame as one answering the sample measurement of
+        the same instant (the accounting, the lockstep and the loop latency then treat both
+        alike)."""
+        if frame.answers & ANSWERS_BY_STAMP:
+            return replace(frame, answers=self._answered(frame.answers))
+        return frame
+
+    def stamped(self, stamp_us: int, seq: int) -> None:
+        self.stamps[stamp_us] = seq
+        if len(self.stamps) > _PUBLISHED_KEEP:
+            self.stamps.pop(next(iter(self.stamps)))
 
     def measurement(self, k: int, plant_time: float, values: tuple, sample: bool) -> int:
         """Publish step ``k``'s values (or the delayed ones due); returns the sequence."""
@@ -259,15 +290,50 @@ class Emulator(PacedProcess[EmulatorOptions]):
         self.controls: NewestFrame | None = None
         """The control frames' slot (made in the session)."""
         self.trajectory = np.full((self.n_steps, len(self.plant.measurement()) + 2), np.nan)
+        self.pmu = self._make_pmu()
 
     def _legends(self) -> dict[str, list[str]]:
         return legends(self.role, siso=self.layout == LAYOUT_SISO)
+
+    def _make_pmu(self) -> PmuServer | None:
+        """The C37.118 server (``--pmu``), not yet listening (ValueError for a bad address,
+        rate or IDCODE, or a plant without buses)."""
+        o = self.options
+        if o.pmu is None:
+            return None
+        if self.layout != LAYOUT_TWO_AREA:
+            raise ValueError("--pmu serves the two-area plant's phasors: the SISO plant has "
+                             "no buses")
+        plant = self.plant
+        chans = channels(plant.network, o.pmu_idcode, o.pmu_rate, plant.has_upfc)
+        header = (f"upfc-hil emulator PMU: Kundur two-area system, scenario {o.scenario}, "
+                  f"run {o.run_id}. Positive-sequence phasors of the network solution, RMS "
+                  f"line-to-neutral V and A; FREQ/ROCOF from the bus angle over 20 ms. Time is "
+                  f"plant time from an epoch, not UTC-synchronised (STAT bit 13 set).")
+        return PmuServer(o.pmu, chans, realtime=o.mode == "realtime",
+                         epoch_us=None if o.pmu_epoch is None else round(o.pmu_epoch * 1e6),
+                         header=header)
 
     # --- wire -------------------------------------------------------------------------
     def _publish_meas(self, sample: bool, k: int) -> int:
         measured = self.plant.measurement()
         values = (*self.plant.controller_inputs(measured), *measured)
-        return self.outbox.measurement(k, self.plant.time, values, sample)
+        seq = self.outbox.measurement(k, self.plant.time, values, sample)
+        if sample and self.pmu is not None:
+            self._offer_pmu(seq, measured, values[2])
+        return seq
+
+    def _offer_pmu(self, seq: int, measured: np.ndarray, u_applied: float) -> None:
+        """The sample's values to the PMU's thread (known by their stamp before they leave:
+        the answer may come first)."""
+        assert self.pmu is not None, "called with a PMU"
+        plant = self.plant
+        t = plant.time
+        self.outbox.stamped(self.pmu.stamp_us(t), seq)
+        lag = self.wall_s(time.monotonic_ns()) - t if self.started_ns else math.nan
+        self.pmu.offer(Sample(round(t * 1e6), lag, plant.v_bus.copy(),
+                              plant.upfc_circuit_current(), float(measured[dyn.A_P78]),
+                              float(measured[dyn.A_MSE]), u_applied))
 
     def _event(self, code: int, value: float = 0.0) -> None:
         """Publish an event and note it in the recording (the viewer's events view)."""
@@ -279,13 +345,30 @@ class Emulator(PacedProcess[EmulatorOptions]):
 
     # --- run --------------------------------------------------------------------------
     def _session(self, session: zenoh.Session) -> None:
+        if self.pmu is None:
+            self._serve(session)
+            return
+        self.pmu.start()
+        host, _ = parse_address(self.options.pmu or "")
+        print(f"emulator: PMU (IEEE C37.118.2) on tcp/{host}:{self.pmu.port}, "
+              f"{self.options.pmu_rate} frames/s, IDCODE {self.options.pmu_idcode}"
+              + ("" if is_loopback(host) else "; not loopback: C37.118 has no "
+                 "authentication, anyone reaching the port can read and command it"),
+              flush=True)
+        try:
+            self._serve(session)
+        finally:
+            self.pmu.close()
+
+    def _serve(self, session: zenoh.Session) -> None:
         o = self.options
         lockstep = o.mode == "lockstep"
         self.outbox.connect(session, self.keys, lossless=lockstep)
         self._refuse_a_twin(session)
         token = session.liveliness().declare_token(self.keys.alive("emulator"))
         controls = self.controls = NewestFrame(session, self.keys.ctrl, self.decoder,
-                                               keep_all=lockstep, check=self.outbox.check)
+                                               keep_all=lockstep, check=self.outbox.check,
+                                               resolve=self.outbox.resolve)
         # a new controller process starts its sequence at 0 again
         controller = PeerWatch(session, self.keys.alive("controller"),
                                on_appear=self.decoder.restart)
@@ -303,6 +386,8 @@ class Emulator(PacedProcess[EmulatorOptions]):
         """The paced ``loop`` between the start and the stop events."""
         self._event(EVENT_START)
         self.started_ns = time.monotonic_ns()
+        if self.pmu is not None:
+            self.pmu.anchor(time.time_ns() // 1000)
         try:
             loop(controls, controller)
         except OutputError:
@@ -552,6 +637,7 @@ class Emulator(PacedProcess[EmulatorOptions]):
                        **self._control_fates()},
             "stopped_by": self.stop.signal_name or "end",
             "realtime_warnings": self.warnings,
+            "pmu": None if self.pmu is None else self.pmu.counters(),
         }
 
     def _control_fates(self) -> dict:

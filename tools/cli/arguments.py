@@ -79,6 +79,44 @@ def add_law_arguments(command: argparse.ArgumentParser) -> None:
                          help="law = \"...\" and a [params] table (--law-param on top)")
 
 
+PMU_AUTH_NOTE = ("IEEE C37.118 has no authentication: whoever reaches the port reads the "
+                 "stream and turns it on or off (keep it on loopback or a closed network)")
+
+
+def add_pmu_arguments(command: argparse.ArgumentParser) -> None:
+    """The emulator's IEEE C37.118.2 PMU server (``emulator.pmu``): emulator, run."""
+    command.add_argument("--pmu", nargs="?", const="tcp/127.0.0.1:4712",
+                         metavar="tcp/HOST:PORT",
+                         help="serve the plant's phasors as an IEEE C37.118.2-2011 PMU "
+                              "(alone: tcp/127.0.0.1:4712; off by default). " + PMU_AUTH_NOTE)
+    command.add_argument("--pmu-rate", type=int, choices=(10, 25, 50), default=50,
+                         help="data frames per second (50)")
+    command.add_argument("--pmu-idcode", type=int, default=1,
+                         help="the stream's IDCODE (1; its two PMU blocks take the next two)")
+    command.add_argument("--pmu-epoch", type=float, metavar="UNIX_S",
+                         help="the timestamp of plant time 0 (default: the UTC instant the "
+                              "run starts)")
+
+
+def add_pdc_arguments(command: argparse.ArgumentParser) -> None:
+    """The controller's PDC input (``controller.pdc``): controller, run."""
+    command.add_argument("--pdc", metavar="tcp/HOST:PORT",
+                         help="sample on the data frames of an IEEE C37.118.2 PMU/PDC "
+                              "instead of the emulator's measurement frames. "
+                              + PMU_AUTH_NOTE)
+    command.add_argument("--pdc-signal", default="P78", metavar="NAME",
+                         help="the add-on's input: an analog or phasor channel (its "
+                              "magnitude), or STATION/FREQ, STATION/ROCOF (P78)")
+    command.add_argument("--pdc-scale", type=float, default=0.01,
+                         help="the input is (signal - its first value) x this (0.01: MW to "
+                              "pu on 100 MVA)")
+    command.add_argument("--pdc-applied", default="UADD", metavar="NAME",
+                         help="the channel of the add-on input the plant applied (UADD; when "
+                              "the stream has none, the law's own last output)")
+    command.add_argument("--pdc-idcode", type=int, default=1,
+                         help="the stream's IDCODE the commands go to (1)")
+
+
 def setting_and_law(controller: str, law: str | None) -> tuple[str, str | None]:
     """``--controller pi+LAW`` (LAW not an add-on) is ``--controller pi --law LAW``; a law
     is the add-on of ``pi`` only."""

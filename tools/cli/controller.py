@@ -6,6 +6,7 @@ from bridge.wire import ADDON_VARIANTS
 from tools.cli.arguments import (
     add_addon_arguments,
     add_law_arguments,
+    add_pdc_arguments,
     add_process_arguments,
     add_ts_argument,
     options_from,
@@ -29,6 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--u-limit", type=positive_float, help="override the profile")
     add_addon_arguments(parser)
     add_law_arguments(parser)
+    add_pdc_arguments(parser)
     add_process_arguments(parser)
 
 

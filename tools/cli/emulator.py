@@ -4,6 +4,7 @@ import argparse
 
 from tools.cli.arguments import (
     add_ambient_arguments,
+    add_pmu_arguments,
     add_process_arguments,
     controller_setting,
     options_from,
@@ -47,6 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "before stepping (default: the watchdog's periods for the SISO "
                              "plant, whose step is the controller's period: it waits rather "
                              "than step on a stale control; 0 for a faster plant)")
+    add_pmu_arguments(parser)
     add_process_arguments(parser)
 
 

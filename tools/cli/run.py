@@ -14,6 +14,8 @@ from tools.cli.arguments import (
     add_addon_arguments,
     add_ambient_arguments,
     add_law_arguments,
+    add_pdc_arguments,
+    add_pmu_arguments,
     add_realtime_arguments,
     controller_setting,
     forward,
@@ -40,6 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_addon_arguments(parser)
     add_law_arguments(parser)
     add_ambient_arguments(parser)
+    add_pmu_arguments(parser)
+    add_pdc_arguments(parser)
     add_security_arguments(parser, run_makes_credentials=True)
     parser.add_argument("--insecure", action="store_true",
                         help="no authentication: anyone on this host can then actuate the "

@@ -1,0 +1,308 @@
+"""The emulator's IEEE C37.118.2 PMU and the controller's PDC input, checked against a client
+written from the standard (tests/c37118_client.py, not the server's code) and Wireshark's
+dissector (tests/tshark_synphasor.py)."""
+
+import json
+import math
+import socket
+import struct
+import subprocess
+import time
+
+import c37118_client as std
+import numpy as np
+import pytest
+import tshark_synphasor
+
+from bridge import c37118
+from bridge.wire import ANSWERS_BY_STAMP, KIND_CTRL, Frame
+from emulator.pmu import PmuServer, Sample, channels, time_quality
+from emulator.two_area import TwoAreaPlant
+from tools.analysis.ringdown import analyse, dominant_mode
+from tools.drivers.pair import child_commands, free_port, run_pair, stop_process
+
+EPOCH = 1_700_000_000
+IDCODE = 7
+
+
+@pytest.fixture(scope="module")
+def plant():
+    from emulator.scenarios import load_scenario
+
+    scenario = load_scenario("I-A")
+    return TwoAreaPlant(scenario.condition, "pi+st", 1e-3, events=scenario.events)
+
+
+def _connect(port: int, idcode: int = IDCODE, within_s: float = 30.0) -> std.Client:
+    until = time.monotonic() + within_s
+    while True:
+        try:
+            return std.Client("127.0.0.1", port, idcode, timeout=5.0)
+        except OSError:
+            if time.monotonic() > until:
+                raise
+            time.sleep(0.05)
+
+
+# --- the codec against the independent client ------------------------------------------------
+def test_the_stream_configuration_parses_as_the_standard_says(plant):
+    chans = channels(plant.network, IDCODE, 50, plant.has_upfc)
+    cfg2 = std.parse_frame(c37118.encode_config(chans.config, EPOCH, 0)).body
+    cfg3 = std.parse_frame(c37118.encode_config3(chans.config, EPOCH, 0)).body
+    for cfg in (cfg2, cfg3):
+        assert cfg.idcode == IDCODE and cfg.time_base == 1_000_000 and cfg.data_rate == 50
+        assert [p.stn for p in cfg.pmus] == ["AREA1 BUS7", "AREA2 BUS9"]
+        a1, a2 = cfg.pmus
+        assert a1.phasor_names == ["V1", "V2", "V7", "V8", "VUPFC", "IUPFC"]
+        assert a1.phasor_is_current == [False] * 5 + [True]
+        assert a1.analog_names == ["P78", "MSE", "UADD"] and a2.phasor_names == ["V3", "V4",
+                                                                                 "V9"]
+        assert a1.polar and a1.phasor_float and a1.freq_float and a1.analog_float
+        assert a1.fnom == 60 and (a1.idcode, a2.idcode) == (IDCODE + 1, IDCODE + 2)
+    assert not cfg3.pmus[0].location_specified and cfg3.pmus[0].svc_class == "P"
+    splitter = c37118.StreamSplitter()  # and our own parser reads what the client read
+    splitter.feed(c37118.encode_config(chans.config, EPOCH, 0)
+                  + c37118.encode_config3(chans.config, EPOCH, 0))
+    ours2, ours3 = (c37118.parse_config(r) for r in splitter.frames())
+    assert ours2.blocks == chans.config.blocks  # CFG-3 has no PHUNIT: the names only
+    assert [b.channel_names() for b in ours3.blocks] == [b.channel_names()
+                                                        for b in chans.config.blocks]
+
+
+def test_time_quality_brackets_the_lag_and_says_unknown_without_one():
+    assert time_quality(math.nan) == (7, 0xF)
+    assert time_quality(5e-5) == (4, 0x6)  # < 100 us
+    assert time_quality(-3e-3) == (6, 0x8)  # < 10 ms
+    assert time_quality(0.04) == (7, 0x9)  # a re-anchor's 40 ms: < 100 ms
+    assert time_quality(20.0) == (7, 0xF)
+
+
+# --- the server on its own, fed synthetic samples ------------------------------------------
+def _samples(plant, n: int, every_us: int = 20_000):
+    v = plant.v_bus.copy()
+    plant.measurement()
+    v = plant.v_bus.copy()
+    for k in range(n):
+        # bus 7's angle advances 2 pi 0.1 rad/s: 60.1 Hz
+        rot = np.exp(1j * 2 * math.pi * 0.1 * k * every_us / 1e6)
+        yield Sample(k * every_us, math.nan, v * rot, 0.5 + 0.1j, 4.0, 0.5, 0.01 * k)
+
+
+def test_a_slower_rate_sends_every_other_sample_and_frequency_follows_the_angle(plant):
+    chans = channels(plant.network, IDCODE, 25, plant.has_upfc)
+    server = PmuServer("tcp/127.0.0.1:0", chans, realtime=False, epoch_us=EPOCH * 10**6)
+    server.start()
+    client = _connect(server.port)
+    try:
+        client.send(std.CMD_CFG2)
+        client.wait_for("cfg2")
+        client.send(std.CMD_ON)
+        time.sleep(0.2)  # the ON before the samples
+        for s in _samples(plant, 10):
+            server.offer(s)
+        frames = [client.read_frame() for _ in range(5)]
+    finally:
+        client.close()
+        server.close()
+    stamps = [std.timestamp_us(f, 1_000_000) for f in frames]
+    assert stamps == [EPOCH * 10**6 + 40_000 * k for k in range(5)]
+    area1 = [f.body[0] for f in frames]
+    assert area1[0]["freq"] == pytest.approx(60.0)  # no angle before the first
+    for block in area1[1:]:
+        assert block["freq"] == pytest.approx(60.1, abs=1e-4)
+        assert block["analogs"][0] == pytest.approx(400.0)  # P78 4 pu: MW
+        assert std.stat_bits(block["stat"])["pmu_sync"]  # not UTC-synchronised
+        assert std.stat_bits(block["stat"])["time_quality"] == 7  # lockstep-like: unknown
+    assert frames[0].time_quality & 0xF == 0xF
+    assert server.counts.samples_offered == 10
+
+
+def test_bad_commands_are_counted_and_the_stream_goes_on(plant):
+    chans = channels(plant.network, IDCODE, 50, plant.has_upfc)
+    server = PmuServer("tcp/127.0.0.1:0", chans, realtime=False, epoch_us=EPOCH * 10**6)
+    server.start()
+    good, bad = _connect(server.port), _connect(server.port)
+    try:
+        bad.send_raw(b"\x00\x01garbage")  # no SYNC
+        broken = bytearray(std.command_frame(IDCODE, std.CMD_ON))
+        broken[-1] ^= 0xFF
+        bad.send_raw(bytes(broken))  # bad CRC
+        bad.send_raw(std.command_frame(IDCODE + 100, std.CMD_ON))  # another stream
+        bad.send_raw(std.command_frame(IDCODE, 0x0777))  # no such command
+        bad.send_raw(c37118.encode_header(IDCODE, "not a command", 0, 0))
+        gone = _connect(server.port)
+        gone.send(std.CMD_ON)
+        gone.sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+        gone.close()  # vanishes: a reset
+        good.send(std.CMD_CFG2)
+        good.wait_for("cfg2")
+        good.send(std.CMD_ON)
+        time.sleep(0.2)
+        for s in _samples(plant, 3):
+            server.offer(s)
+        assert [good.read_frame().kind for _ in range(3)] == ["data"] * 3
+        time.sleep(0.2)
+    finally:
+        good.close()
+        bad.close()
+        server.close()
+    rejected = server.counts.rejected
+    assert rejected["sync"] >= 1 and rejected["crc"] == 1 and rejected["unknown_idcode"] == 1
+    assert rejected["unknown_command"] == 1 and rejected["not_command"] == 1
+    assert server.counts.clients_accepted == 3
+    assert server.counts.commands["on"] == 2
+
+
+def test_a_control_answering_a_stamp_never_sent_is_foreign():
+    from emulator.process import Outbox
+
+    outbox = Outbox(2, None)
+    outbox.sent_ns[5] = 1
+    outbox.stamped(EPOCH * 10**6 + 20_000, 5)
+    known = Frame(KIND_CTRL, 0, 0.0, 0, answers=ANSWERS_BY_STAMP | (EPOCH * 10**6 + 20_000))
+    foreign = Frame(KIND_CTRL, 0, 0.0, 0, answers=ANSWERS_BY_STAMP | (EPOCH * 10**6 + 40_000))
+    assert outbox.check(known) is None and outbox.resolve(known).answers == 5
+    assert outbox.check(foreign) == "unknown_answer"
+
+
+# --- the emulator's PMU in a lockstep run ----------------------------------------------------
+DURATION_S = 3.0
+
+
+@pytest.fixture(scope="module")
+def lockstep_capture(tmp_path_factory):
+    """A lockstep run with the PMU on; a client from the standard on from the start (the
+    controller starts only once it is), a second that comes and goes, a third that sends
+    garbage. Returns (frames and commands in order, the client's frames, emulator stats)."""
+    out = tmp_path_factory.mktemp("pmu-lockstep")
+    port = free_port()
+    emulator_cmd, controller_cmd = child_commands(
+        "I-A", DURATION_S, out, "lockstep", "pmu", free_port(),
+        ["--pmu", f"tcp/127.0.0.1:{port}", "--pmu-idcode", str(IDCODE),
+         "--pmu-epoch", str(EPOCH), "--controller", "pi+st"], ["--addon", "pi+st-fixed"])
+    emulator = subprocess.Popen(emulator_cmd, stdout=subprocess.DEVNULL)
+    controller = None
+    segments: list[tuple[str, bytes]] = []
+    frames = []
+    try:
+        client = _connect(port)
+        for cmd in (std.CMD_HDR, std.CMD_CFG2, std.CMD_CFG3):
+            segments.append(("to_server", client.send(cmd)))
+            frame = client.read_frame(10.0)
+            segments.append(("to_client", frame.raw))
+            frames.append(frame)
+        segments.append(("to_server", client.send(std.CMD_ON)))
+        visitor = _connect(port)
+        visitor.send(std.CMD_CFG2)
+        visitor.wait_for("cfg2", 10.0)
+        visitor.send(std.CMD_ON)
+        controller = subprocess.Popen(controller_cmd, stdout=subprocess.DEVNULL)
+        visitor.read_frame(30.0)
+        visitor.close()  # comes and goes
+        while True:
+            try:
+                frame = client.read_frame(30.0)
+            except std.ConnectionClosedError:
+                break
+            segments.append(("to_client", frame.raw))
+            frames.append(frame)
+        client.close()
+        emulator.wait(30)
+        controller.wait(30)
+    finally:
+        stop_process(emulator)
+        if controller is not None:
+            stop_process(controller)
+    stats = json.loads((out / "emulator-stats.json").read_text())
+    return segments, frames, stats
+
+
+def test_a_client_from_the_standard_gets_50_frames_a_plant_second_in_lockstep(
+        lockstep_capture):
+    _, frames, stats = lockstep_capture
+    kinds = [f.kind for f in frames]
+    assert kinds[:3] == ["header", "cfg2", "cfg3"]
+    data = frames[3:]
+    assert set(kinds[3:]) == {"data"}
+    assert len(data) == round(50 * DURATION_S) == stats["steps"] // 20
+    stamps = [std.timestamp_us(f, 1_000_000) for f in data]
+    assert stamps[0] == EPOCH * 10**6
+    assert set(np.diff(stamps)) == {20_000}
+    # the values: the operating point's P78 (MW) and bus voltages near 1 pu
+    first = data[0].body[0]
+    assert first["analogs"][0] == pytest.approx(stats["last_output"]["value"], rel=0.05)
+    v7_kv_ll = first["phasors"][2][0] * math.sqrt(3) / 1e3
+    assert 0.9 * 230 < v7_kv_ll < 1.1 * 230
+    assert stats["pmu"]["frames_sent"]["data"] >= len(data) + 1  # and the visitor's
+    assert stats["pmu"]["clients_accepted"] == 2
+    assert stats["pmu"]["samples_dropped"] == 0 and stats["pmu"]["error"] is None
+
+
+@pytest.mark.skipif(tshark_synphasor.skip_reason() is not None,
+                    reason=str(tshark_synphasor.skip_reason()))
+def test_wiresharks_dissector_decodes_every_frame_type_sent(lockstep_capture):
+    segments, frames, _ = lockstep_capture
+    dissected = tshark_synphasor.dissect(segments)
+    types = [d["type"] for d in dissected]
+    assert types.count("command") == 4
+    assert sorted(d["command"] for d in dissected if d["type"] == "command") == [2, 3, 5, 6]
+    for kind in ("header", "cfg2", "cfg3"):
+        assert types.count(kind) == 1
+    assert types.count("data") == round(50 * DURATION_S)
+    assert all(d["checksum_ok"] and not d["malformed"] for d in dissected)
+    # the only expert notes: STAT bit 13, "PMU not sync" (our clock is the plant's)
+    notes = {e["message"] for d in dissected for e in d["experts"]}
+    assert all("sync" in n.lower() for n in notes), notes
+    assert not [e for d in dissected for e in d["experts"] if e["severity"] in ("warn",
+                                                                                "error")]
+    for kind in ("cfg2", "cfg3"):
+        cfg = next(d for d in dissected if d["type"] == kind)
+        assert cfg["station_names"] == ["AREA1 BUS7", "AREA2 BUS9"]
+        assert cfg["channel_names"] == ["V1", "V2", "V7", "V8", "VUPFC", "IUPFC", "P78", "MSE",
+                                        "UADD", "V3", "V4", "V9"]
+        assert cfg["data_rate"] == 50 and cfg["idcode"] == IDCODE
+    cfg3 = next(d for d in dissected if d["type"] == "cfg3")["stations"][0]
+    assert (cfg3["window"], cfg3["group_delay"]) == (20_000, 10_000)
+    assert [p["type"] for p in cfg3["phasor_scale"]] == ["V"] * 5 + ["A"]
+    header = next(d for d in dissected if d["type"] == "header")
+    assert "not UTC-synchronised" in header["header_text"]
+    data = [d for d in dissected if d["type"] == "data"]
+    assert all(d["config_frame"] is not None for d in data)
+    for theirs, ours in zip(data, frames[3:], strict=True):
+        a1, a2 = theirs["pmus"]
+        assert [a["value"] for a in a1["analogs"]] == pytest.approx(
+            ours.body[0]["analogs"], abs=1e-3)
+        assert a1["freq"] == pytest.approx(ours.body[0]["freq"], abs=1e-4)
+        assert a2["freq"] == pytest.approx(ours.body[1]["freq"], abs=1e-4)
+        assert [p["magnitude"] for p in a2["phasors"]] == pytest.approx(
+            [m for m, _ in ours.body[1]["phasors"]], abs=1e-3)
+    assert {d["soc"] for d in data} == {EPOCH, EPOCH + 1, EPOCH + 2}
+
+
+# --- the controller fed over --pdc -----------------------------------------------------------
+def _damping(out) -> tuple[float, float]:
+    t = np.load(out / "emulator-trajectory.npy")
+    mode = dominant_mode(analyse(t[:, 0], 100 * t[:, 2], start=1.2, end=t[-1, 0]), 0.2, 0.8)
+    return mode.damping_ratio, mode.freq_hz
+
+
+@pytest.mark.parametrize("setting", ["pi+st-fixed", "pi+pod"])
+def test_the_controller_fed_over_pdc_damps_as_over_zenoh(tmp_path, setting):
+    port = free_port()
+    plant = ["--pmu", f"tcp/127.0.0.1:{port}", "--controller", setting]
+    law = ["--addon", "pi+st-fixed"] if setting == "pi+st-fixed" else ["--law", "pod"]
+    runs = {}
+    for feed, extra in (("zenoh", []), ("pdc", ["--pdc", f"tcp/127.0.0.1:{port}"])):
+        out = tmp_path / feed
+        assert run_pair("I-A", 12.0, out, "lockstep", plant, [*law, *extra], quiet=True,
+                        authentication="none") == 0
+        runs[feed] = out
+    zenoh_damping, zenoh_freq = _damping(runs["zenoh"])
+    pdc_damping, pdc_freq = _damping(runs["pdc"])
+    assert pdc_damping == pytest.approx(zenoh_damping, rel=0.01)
+    assert pdc_freq == pytest.approx(zenoh_freq, rel=0.01)
+    stats = json.loads((runs["pdc"] / "emulator-stats.json").read_text())
+    assert stats["answers"]["unanswered"] == 0 and stats["frames"]["rejected_total"] == 0
+    assert stats["controls_applied"] == 600
+    controller = json.loads((runs["pdc"] / "controller-stats.json").read_text())
+    assert controller["pdc"]["data_frames"] == 600 and controller["pdc"]["rejected_total"] == 0
