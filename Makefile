@@ -42,7 +42,7 @@ demo: $(STAMP)
 	$(BIN)/upfc-hil run --scenario scenarios/demo-commissioning.json --duration 60 --out runs/demo
 
 bench: $(STAMP)
-	$(BIN)/upfc-hil bench --study --hil 60 --sweep 300 --andes --out runs/bench/bench.json
+	$(BIN)/upfc-hil bench --study --hil 60 --sweep 300 --andes --pmu 30 --out runs/bench/bench.json
 
 soak: $(STAMP)
 	$(BIN)/upfc-hil bench --no-jit --repeats 1 --soak 1800 --out runs/bench/soak.json

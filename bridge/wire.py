@@ -8,7 +8,8 @@ sender's monotonic send time u64 (ns)``. Payloads:
   three values are the controller's inputs (y, y_ref, u_applied), the rest the plant's
   outputs; flag ``FLAG_SAMPLE`` marks the measurements taken at a controller sample instant;
 - control: ``answers u64 | u f64 | alpha f64 | status u32 | pad u32`` (``answers`` is the
-  sequence number of the measurement this control was computed from; ``status`` a code of
+  sequence number of the measurement this control was computed from, or, with bit 63 set,
+  the timestamp of the PMU data frame it was: ``ANSWERS_BY_STAMP``; ``status`` a code of
   ``CONTROL_STATUS``: the add-on's state at that sample);
 - event: ``code u32 | pad u32 | value f64``.
 

@@ -18,6 +18,9 @@ The controller is configured from the measurement layout and the chosen add-on v
 (``model_in``) and leaves its model in service in one at the end (``model_out``). Every change
 of the add-on's state (probing, in service, frozen, re-identifying) goes out as the control
 frame's status and into the recording as an event.
+Fed from a standard interface instead (``pdc``: an IEEE C37.118 stream, ``udp_layout``: raw
+UDP datagrams), every data frame or datagram is a sample answered as it arrives
+(``_run_fed``).
 An emulator that vanishes without its stop event (a crash, a kill) is waited for up to
 ``wait_peer``; when one publishes again, the identifier starts over (``reset``: back to no
 model, the loaded one, or the profile's commissioned model), the sequence check accepts the
@@ -63,6 +66,7 @@ from controller.laws import GuardedLaw, law_choice, make_law
 from controller.pdc import PdcClosedError, PdcInput
 from controller.profiles import addon_overrides, make_addon
 from controller.self_tuning import SelfTuningController
+from controller.udp_source import UdpSource
 
 SAMPLE_LEAD_S = 0.0002
 """How long before the emulator publishes a sample measurement the controller wakes (then
@@ -106,6 +110,11 @@ class ControllerOptions(ProcessOptions):
     pdc_scale: float = 0.01
     pdc_applied: str | None = "UADD"
     pdc_idcode: int = 1
+    udp_layout: Path | None = None
+    """Raw UDP I/O in this layout (``controller.udp_source``): measurements in on
+    ``udp_listen``, the control out to ``udp_send``."""
+    udp_listen: str | None = None
+    udp_send: str | None = None
 
 
 @dataclass(slots=True)
@@ -131,6 +140,11 @@ def check_options(options: ControllerOptions) -> None:
                          f"deadline={options.deadline}")
     if options.addon not in ADDON_VARIANTS:
         raise ValueError(f"add-on must be one of {ADDON_VARIANTS}, got {options.addon!r}")
+    udp = [options.udp_layout, options.udp_listen, options.udp_send]
+    if any(v is not None for v in udp) and not all(v is not None for v in udp):
+        raise ValueError("UDP I/O needs --udp-layout, --udp-listen and --udp-send")
+    if options.pdc is not None and options.udp_layout is not None:
+        raise ValueError("one input at a time: --pdc or --udp-layout")
 
 
 def warm_up_kernels(addon: str) -> None:
@@ -187,6 +201,8 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         self.pdc = None if options.pdc is None else PdcInput(
             options.pdc, options.pdc_signal, options.pdc_scale, options.pdc_applied,
             options.pdc_idcode)
+        self.udp = None if options.udp_layout is None else UdpSource(
+            options.udp_layout, options.udp_listen or "", options.udp_send or "")
 
     def _overrides(self, layout: int) -> dict:
         o = self.options
@@ -217,9 +233,12 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         computed = time.monotonic_ns()
         status = ctl.status_code
         alpha = ctl.alpha  # a law without a pole shift has none: 0 on the wire
-        self.ctrl_pub.put(encode_ctrl(self.ctrl_seq, frame.plant_time, time.monotonic_ns(),
-                                      frame.seq, u, alpha if math.isfinite(alpha) else 0.0,
-                                      status))
+        if self.udp is not None:
+            self.udp.deliver(frame, u)
+        else:
+            self.ctrl_pub.put(encode_ctrl(self.ctrl_seq, frame.plant_time, time.monotonic_ns(),
+                                          frame.seq, u, alpha if math.isfinite(alpha) else 0.0,
+                                          status))
         published = time.monotonic_ns()
         self.ctrl_seq += 1
         self._log(ctl, frame.plant_time, wall_s, u, status)
@@ -248,8 +267,9 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         self.telemetry.add("controller/status", t, wall_s, float(status))
 
     def _session(self, session: zenoh.Session) -> None:
-        if self.pdc is not None:
-            self._session_pdc(session, self.pdc)
+        fed = self.pdc or self.udp
+        if fed is not None:
+            self._session_fed(session, fed)
             return
         o = self.options
         lockstep = o.mode == "lockstep"
@@ -278,10 +298,10 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         events.undeclare()
         measurements.undeclare()
 
-    def _session_pdc(self, session: zenoh.Session, source: PdcInput) -> None:
-        """Fed by a PMU stream: every data frame is a sample, answered as it arrives (in
-        lockstep and real time alike: the PMU paces the loop); the control goes out over
-        Zenoh as usual."""
+    def _session_fed(self, session: zenoh.Session, source: PdcInput | UdpSource) -> None:
+        """Fed by a PMU stream or UDP datagrams: every data frame or datagram is a sample,
+        answered as it arrives (lockstep and real time alike: the source paces the loop);
+        the control goes out over Zenoh (PDC) or as a datagram (UDP)."""
         o = self.options
         self.ctrl_pub = realtime_publisher(session, self.keys.ctrl,
                                            lossless=o.mode == "lockstep")
@@ -295,19 +315,23 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
             raise PeerMissingError(f"PDC: {exc}") from None
         self._go_realtime()
         token = session.liveliness().declare_token(self.keys.alive("controller"))
-        assert source.config is not None, "open() waits for the configuration"
-        print(f"controller: {o.mode}, fed by the C37.118 stream at {o.pdc} (IDCODE "
-              f"{source.idcode}, {source.config.rate} frames/s, signal {o.pdc_signal}), "
-              f"deadline {o.deadline * 1e3:g} ms", flush=True)
+        if isinstance(source, PdcInput):
+            assert source.config is not None, "open() waits for the configuration"
+            feed = (f"the C37.118 stream at {o.pdc} (IDCODE {source.idcode}, "
+                    f"{source.config.rate} frames/s, signal {o.pdc_signal})")
+        else:
+            feed = f"UDP datagrams on {o.udp_listen}, controls to {o.udp_send}"
+        print(f"controller: {o.mode}, fed by {feed}, deadline {o.deadline * 1e3:g} ms",
+              flush=True)
         self.started_ns = time.monotonic_ns()
         try:
-            self._run_pdc(source, emulator)
+            self._run_fed(source, emulator)
         finally:
             source.close()
             token.undeclare()
             events.undeclare()
 
-    def _run_pdc(self, source: PdcInput, emulator: PeerWatch) -> None:
+    def _run_fed(self, source: PdcInput | UdpSource, emulator: PeerWatch) -> None:
         last = time.monotonic_ns()
         deadline_ns = self.options.deadline * 1e9
         while not (self.stop.is_set() or self.emulator_stopped or self._duration_over()):
@@ -519,6 +543,7 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
                                                     else "end"),
             "realtime_warnings": self.warnings,
             "pdc": None if self.pdc is None else self.pdc.counters(),
+            "udp": None if self.udp is None else self.udp.counters(),
         }
 
     def _addon_summary(self) -> dict | None:

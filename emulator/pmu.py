@@ -3,9 +3,10 @@
 C37.118 has no authentication: whoever reaches the port reads the stream and turns it on or
 off. The server binds where it is told, loopback by default.
 
-Threads: the paced loop hands each controller sample's values to ``offer`` (a deque append
-and one byte on a socket pair: no encoding, no client I/O); the server's own thread estimates
-frequency and ROCOF, encodes the frames and serves every client over non-blocking sockets.
+Threads: the paced loop hands each controller sample's values to ``offer`` (one queue put: no
+encoding, no client I/O; in real time at the end of the step that measured them, so that the
+server works while the loop sleeps); the server's own thread estimates frequency and ROCOF,
+encodes the frames and serves every client over non-blocking sockets.
 A client that vanishes, sends a malformed or foreign command, or reads too slowly is counted
 by reason and dropped or ignored; nothing stops the plant.
 
@@ -37,13 +38,12 @@ clock, so the STAT and time-quality bits say:
   the values are the model's own, the configuration never changes during a run.
 """
 
-import contextlib
 import math
+import queue
 import selectors
 import socket
 import threading
 import time
-from collections import deque
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -88,6 +88,9 @@ CLIENT_BUFFER_BYTES = 4 << 20
 """A client this far behind is dropped (``slow``): its data would be stale anyway."""
 PENDING_SAMPLES = 4096
 """Samples the server thread may fall behind the loop by (more are dropped, counted)."""
+POLL_S = 0.02
+"""How long the thread waits for a sample before it looks at the sockets: commands are
+answered within this while no samples flow (during a run every sample wakes it)."""
 CLOSE_FLUSH_S = 2.0
 """At the end, how long the thread may take to send what is queued."""
 LAG_COUNTED_S = 0.01
@@ -170,10 +173,20 @@ class Sample:
     """Wall-clock seconds since the loop began less plant time (NaN: not in real time)."""
     v: np.ndarray
     """The plant's complex bus voltages (a copy)."""
-    current: complex
+    tie: np.ndarray
+    """The tie record in force (``TwoAreaPlant.tie_in_force``): the UPFC circuit's current
+    is worked out on the server's thread."""
     p78_pu: float
     m_se: float
     u_applied: float
+
+
+def circuit_current(v: np.ndarray, tie) -> complex:
+    """The current of tie circuit 7-8 a (the UPFC's) leaving its line-side node, pu on 100 MVA
+    / 230 kV, from the bus voltages ``v`` and the tie record ``tie``: what a PMU at the UPFC
+    measures (the pi section's series and half its charging)."""
+    v_out = v[tie["series_out"]]
+    return complex(tie["y_a"] * (v_out - v[tie["bus8"]]) + 0.5j * tie["b_a"] * v_out)
 
 
 def time_quality(lag_s: float) -> tuple[int, int]:
@@ -220,6 +233,8 @@ class _Client:
     splitter: StreamSplitter = field(default_factory=StreamSplitter)
     out: bytearray = field(default_factory=bytearray)
     streaming: bool = False
+    waiting: bool = False
+    """The selector watches for room to write (some of ``out`` is left)."""
 
 
 class PmuServer:
@@ -237,15 +252,13 @@ class PmuServer:
         self.header = header
         self.period_us = TIME_BASE // self.config.rate
         self._packer = DataPacker(self.config)
-        self._pending: deque[Sample] = deque()
+        self._pending: queue.SimpleQueue[Sample | None] = queue.SimpleQueue()
+        """The loop's samples (None: close), the server thread's wake-up: a put costs the
+        loop a few microseconds, a socket-pair byte three times that (measured)."""
         self._clients: dict[int, _Client] = {}
         self._selector = selectors.DefaultSelector()
-        self._wake_r, self._wake_w = socket.socketpair()
-        self._wake_r.setblocking(False)
-        self._wake_w.setblocking(False)
         self._listener: socket.socket | None = None
         self._thread: threading.Thread | None = None
-        self._closing = threading.Event()
         self._freq_state = [(math.nan, NOMINAL_HZ, -1) for _ in self.config.blocks]
         self.counts = PmuCounts()
 
@@ -266,7 +279,6 @@ class PmuServer:
         self.port = sock.getsockname()[1]
         self._listener = sock
         self._selector.register(sock, selectors.EVENT_READ, "accept")
-        self._selector.register(self._wake_r, selectors.EVENT_READ, "wake")
         self._thread = threading.Thread(target=self._serve, name="pmu", daemon=True)
         self._thread.start()
 
@@ -282,22 +294,16 @@ class PmuServer:
     def offer(self, sample: Sample) -> None:
         """Hand one controller sample to the server thread (cheap: no encoding here)."""
         self.counts.samples_offered += 1
-        if len(self._pending) >= PENDING_SAMPLES:
+        if self._pending.qsize() >= PENDING_SAMPLES:
             self.counts.samples_dropped += 1
             return
-        self._pending.append(sample)
-        with contextlib.suppress(BlockingIOError):  # the thread has wake-ups enough queued
-            self._wake_w.send(b"\0")
+        self._pending.put(sample)
 
     def close(self) -> None:
         """Send what is queued (up to CLOSE_FLUSH_S), then close every socket."""
         if self._thread is not None:
-            self._closing.set()
-            with contextlib.suppress(BlockingIOError):
-                self._wake_w.send(b"\0")
+            self._pending.put(None)
             self._thread.join(CLOSE_FLUSH_S + 1.0)
-        for sock in (self._wake_r, self._wake_w):
-            sock.close()
 
     def counters(self) -> dict:
         c = asdict(self.counts)
@@ -309,10 +315,9 @@ class PmuServer:
     # --- the server thread ---------------------------------------------------------------
     def _serve(self) -> None:
         try:
-            while not self._closing.is_set():
-                for key, events in self._selector.select(timeout=0.5):
+            while self._publish_pending():
+                for key, events in self._selector.select(timeout=0):
                     self._ready(key, events)
-            self._publish_pending()
             self._flush_all(time.monotonic() + CLOSE_FLUSH_S)
         except Exception as exc:  # the PMU may fail; the plant runs on
             self.counts.error = f"{type(exc).__name__}: {exc}"
@@ -327,13 +332,6 @@ class PmuServer:
     def _ready(self, key: selectors.SelectorKey, events: int) -> None:
         if key.data == "accept":
             self._accept()
-        elif key.data == "wake":
-            try:
-                while self._wake_r.recv(4096):
-                    pass
-            except BlockingIOError:
-                pass
-            self._publish_pending()
         else:
             client = key.data
             if events & selectors.EVENT_READ:
@@ -413,22 +411,35 @@ class PmuServer:
                                         for _ in self.config.blocks))
         return encode_config(self.config, soc, fracsec, TYPE_CFG1 if cmd == CMD_CFG1 else 3)
 
-    def _publish_pending(self) -> None:
-        while self._pending:
-            sample = self._pending.popleft()
-            values = self._values(sample)
-            if sample.plant_us % self.period_us:
-                continue  # between two frames of a slower rate (the estimate still moved on)
-            streaming = [c for c in self._clients.values() if c.streaming]
-            if not streaming:
-                continue
-            stat_q, message_q = (self._quality(sample.lag_s))
-            stat = _STAT_NOT_SYNCED | stat_q << 6
-            soc, fraction = stamp_parts(self.stamp_us(sample.plant_us / 1e6))
-            data = self._packer.pack(soc, fracsec_word(fraction, message_q),
-                                     tuple(stat if v is None else v for v in values))
-            for client in streaming:
-                self._queue(client, data, "data")
+    def _publish_pending(self) -> bool:
+        """The data frames of the samples the loop handed over, waiting up to POLL_S for the
+        first; False once the loop closed the server."""
+        try:
+            sample = self._pending.get(timeout=POLL_S)
+        except queue.Empty:
+            return True
+        while sample is not None:
+            self._publish(sample)
+            try:
+                sample = self._pending.get_nowait()
+            except queue.Empty:
+                return True
+        return False
+
+    def _publish(self, sample: Sample) -> None:
+        values = self._values(sample)
+        if sample.plant_us % self.period_us:
+            return  # between two frames of a slower rate (the estimate still moved on)
+        streaming = [c for c in self._clients.values() if c.streaming]
+        if not streaming:
+            return
+        stat_q, message_q = self._quality(sample.lag_s)
+        stat = _STAT_NOT_SYNCED | stat_q << 6
+        soc, fraction = stamp_parts(self.stamp_us(sample.plant_us / 1e6))
+        data = self._packer.pack(soc, fracsec_word(fraction, message_q),
+                                 tuple(stat if v is None else v for v in values))
+        for client in streaming:
+            self._queue(client, data, "data")
 
     def _quality(self, lag_s: float) -> tuple[int, int]:
         if not (self.realtime and self.own_epoch):
@@ -448,8 +459,8 @@ class PmuServer:
                 v = s.v[row]
                 out += (abs(v) * scale, math.atan2(v.imag, v.real))
             if i == 0:
-                out += (abs(s.current) * ch.scales[0][-1],
-                        math.atan2(s.current.imag, s.current.real))
+                current = circuit_current(s.v, s.tie[0])
+                out += (abs(current) * ch.scales[0][-1], math.atan2(current.imag, current.real))
             out += self._frequency(i, s)
             if i == 0:
                 out += (s.p78_pu * S_BASE_MVA, s.m_se, s.u_applied)
@@ -479,6 +490,8 @@ class PmuServer:
         self._send(client)
 
     def _send(self, client: _Client) -> None:
+        """What the socket takes now; the selector watches for room only while some is left
+        (a modify per frame was two system calls per client)."""
         try:
             sent = client.sock.send(client.out)
         except BlockingIOError:
@@ -487,8 +500,10 @@ class PmuServer:
             self._drop(client, "reset")
             return
         del client.out[:sent]
-        events = selectors.EVENT_READ | (selectors.EVENT_WRITE if client.out else 0)
-        self._selector.modify(client.sock, events, client)
+        if bool(client.out) != client.waiting:
+            client.waiting = bool(client.out)
+            events = selectors.EVENT_READ | (selectors.EVENT_WRITE if client.waiting else 0)
+            self._selector.modify(client.sock, events, client)
 
     def _flush_all(self, until: float) -> None:
         """At the end: what each client still has queued, for at most until - now."""

@@ -19,6 +19,11 @@ resumes with the next valid frame.
 
 Lockstep: at every controller sample the emulator publishes the measurement and waits for the
 control that answers it; the trajectory equals the batch run's bit for bit.
+
+Standard interfaces: with ``pmu`` the plant's phasors also go out as an IEEE C37.118 stream
+(``emulator.pmu``, from its own thread), and a control may answer one of its data frames by
+timestamp; with ``udp_layout`` the measurements and the add-on input travel as raw UDP
+datagrams (``bridge.udp_link``) instead of Zenoh frames, in real time only.
 """
 
 import math
@@ -26,6 +31,7 @@ import queue
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 import zenoh
@@ -46,6 +52,8 @@ from bridge.runtime import (
 )
 from bridge.session import realtime_publisher
 from bridge.stats import OutputError, Timings
+from bridge.udp_layout import load_layout
+from bridge.udp_link import CONTROLLER_SIGNALS, PLANT_SIGNALS, UdpLink
 from bridge.wire import (
     ANSWERS_BY_STAMP,
     EVENT_NAMES,
@@ -119,6 +127,14 @@ class EmulatorOptions(ProcessOptions):
     pmu_idcode: int = 1
     pmu_epoch: float | None = None
     """Unix seconds of plant time 0 in the PMU's timestamps (None: the loop's UTC start)."""
+    udp_layout: Path | None = None
+    """Raw UDP I/O in this layout (bridge.udp_link): measurements out to ``udp_send``, the
+    add-on input in on ``udp_listen``, instead of the controller's Zenoh frames."""
+    udp_listen: str | None = None
+    udp_send: str | None = None
+    udp_await_controller: bool = False
+    """With UDP I/O, still wait for an upfc-hil controller's token before the loop starts
+    (``run`` sets it: its controller listens only after its warm-up)."""
 
 
 def build_plant(options: EmulatorOptions):
@@ -291,9 +307,36 @@ class Emulator(PacedProcess[EmulatorOptions]):
         """The control frames' slot (made in the session)."""
         self.trajectory = np.full((self.n_steps, len(self.plant.measurement()) + 2), np.nan)
         self.pmu = self._make_pmu()
+        self.pmu_sample: Sample | None = None
+        """The sample measured in this real-time step, for the PMU at its end."""
+        self.udp = self._make_udp()
+        self.udp_samples: dict[int, int] = {}
+        """Sample counter -> measurement sequence, of the measurements sent over UDP."""
+        self.udp_controls = 0
 
     def _legends(self) -> dict[str, list[str]]:
         return legends(self.role, siso=self.layout == LAYOUT_SISO)
+
+    def _make_udp(self) -> UdpLink | None:
+        """The raw UDP link (``--udp-layout``), not yet bound (ValueError for a bad layout,
+        a missing address, or lockstep: UDP has no answer to wait for)."""
+        o = self.options
+        given = [o.udp_layout is not None, o.udp_listen is not None, o.udp_send is not None]
+        if not any(given):
+            return None
+        if not all(given):
+            raise ValueError("UDP I/O needs --udp-layout, --udp-listen and --udp-send")
+        if o.mode != "realtime":
+            raise ValueError("UDP I/O runs in real time: a lost datagram is a held input, "
+                             "not a lockstep to wait on")
+        if self.layout != LAYOUT_TWO_AREA:
+            raise ValueError("UDP I/O serves the two-area plant (whose step is shorter than a "
+                             "sample: it applies each input as it comes, never waits)")
+        assert o.udp_layout and o.udp_listen and o.udp_send, "checked above"
+        layout = load_layout(o.udp_layout, (*CONTROLLER_SIGNALS,
+                                            *self.plant.measurement_names),
+                             PLANT_SIGNALS, required_to_controller=())
+        return UdpLink(layout.to_plant, layout.to_controller, o.udp_listen, o.udp_send)
 
     def _make_pmu(self) -> PmuServer | None:
         """The C37.118 server (``--pmu``), not yet listening (ValueError for a bad address,
@@ -321,19 +364,54 @@ class Emulator(PacedProcess[EmulatorOptions]):
         seq = self.outbox.measurement(k, self.plant.time, values, sample)
         if sample and self.pmu is not None:
             self._offer_pmu(seq, measured, values[2])
+        if sample and self.udp is not None:
+            self._send_udp(k // self.every, seq, values, measured)
         return seq
 
+    def _send_udp(self, sample: int, seq: int, values: tuple, measured: np.ndarray) -> None:
+        """The sample's datagram, by the layout's names (it takes those it lists)."""
+        assert self.udp is not None, "called with a UDP link"
+        self.udp_samples[sample] = seq
+        self.udp_samples.pop(sample - _PUBLISHED_KEEP, None)
+        named = dict(zip(self.plant.measurement_names, measured.tolist(), strict=True))
+        named.update(sample=sample, time=self.plant.time, y=values[0], y_ref=values[1],
+                     u_applied=values[2])
+        self.udp.send(named)
+
+    def _udp_control(self) -> Frame | None:
+        """The newest control datagram not taken yet, as a control frame answering the
+        measurement of its sample (or the latest one, for a layout without the counter)."""
+        assert self.udp is not None, "called with a UDP link"
+        got = self.udp.take()
+        if got is None:
+            return None
+        sample = got.values.get("sample")
+        answers = self.udp_samples.get(int(sample), -1) if sample is not None else \
+            self.outbox.meas_seq - 1
+        self.udp_controls += 1
+        return Frame(KIND_CTRL, self.udp_controls, self.plant.time, got.arrived_ns,
+                     answers=answers, u=got.values["u"])
+
     def _offer_pmu(self, seq: int, measured: np.ndarray, u_applied: float) -> None:
-        """The sample's values to the PMU's thread (known by their stamp before they leave:
-        the answer may come first)."""
+        """The sample's values for the PMU's thread (known by their stamp before they leave:
+        the answer may come first). Lockstep hands them over at once; real time at the end
+        of the step (``_account``), so that the server's encoding and sending fall in the
+        loop's sleep and not in the rest of its step (GIL)."""
         assert self.pmu is not None, "called with a PMU"
         plant = self.plant
         t = plant.time
         self.outbox.stamped(self.pmu.stamp_us(t), seq)
         lag = self.wall_s(time.monotonic_ns()) - t if self.started_ns else math.nan
-        self.pmu.offer(Sample(round(t * 1e6), lag, plant.v_bus.copy(),
-                              plant.upfc_circuit_current(), float(measured[dyn.A_P78]),
-                              float(measured[dyn.A_MSE]), u_applied))
+        self.pmu_sample = Sample(round(t * 1e6), lag, plant.v_bus.copy(), plant.tie_in_force,
+                                 float(measured[dyn.A_P78]), float(measured[dyn.A_MSE]),
+                                 u_applied)
+        if self.options.mode == "lockstep":
+            self._hand_to_pmu()
+
+    def _hand_to_pmu(self) -> None:
+        if self.pmu is not None and self.pmu_sample is not None:
+            self.pmu.offer(self.pmu_sample)
+            self.pmu_sample = None
 
     def _event(self, code: int, value: float = 0.0) -> None:
         """Publish an event and note it in the recording (the viewer's events view)."""
@@ -345,6 +423,19 @@ class Emulator(PacedProcess[EmulatorOptions]):
 
     # --- run --------------------------------------------------------------------------
     def _session(self, session: zenoh.Session) -> None:
+        if self.udp is not None:
+            self.udp.start()
+            print(f"emulator: UDP I/O ({self.options.udp_layout}): measurements to "
+                  f"{self.udp.send_to}, the add-on input on {self.udp.listen}"
+                  + ("" if is_loopback(self.udp.listen.partition("/")[2].rpartition(":")[0])
+                     else "; not loopback: raw UDP has no authentication"), flush=True)
+        try:
+            self._session_pmu(session)
+        finally:
+            if self.udp is not None:
+                self.udp.close()
+
+    def _session_pmu(self, session: zenoh.Session) -> None:
         if self.pmu is None:
             self._serve(session)
             return
@@ -374,7 +465,9 @@ class Emulator(PacedProcess[EmulatorOptions]):
                                on_appear=self.decoder.restart)
         print(f"emulator: {o.scenario}, {o.mode}, dt {self.plant.dt * 1e3:g} ms, "
               f"{o.duration:g} s; waiting for the controller on {o.prefix}", flush=True)
-        wait_for(controller.present, o.wait_peer, "controller", self.stop)
+        if self.udp is None or o.udp_await_controller:
+            # a UDP peer has no token: the plant runs, holding 0 till it speaks
+            wait_for(controller.present, o.wait_peer, "controller", self.stop)
         self._warm_up()
         self._go_realtime()
         self._run(self._run_lockstep if lockstep else self._run_realtime, controls, controller)
@@ -500,7 +593,8 @@ class Emulator(PacedProcess[EmulatorOptions]):
             step = self._wait(pace, k)
             self._publish(step)
             self._answer(pace, step, controls, controller)
-            self._apply(pace, step, controls.take(), controller)
+            self._apply(pace, step, controls.take() if self.udp is None
+                        else self._udp_control(), controller)
             self._step(k, self.wall_s(step.woke_ns))
             self._account(pace, step)
 
@@ -517,8 +611,9 @@ class Emulator(PacedProcess[EmulatorOptions]):
     def _answer(self, pace: _Pace, step: _Step, controls: NewestFrame,
                 controller: PeerWatch) -> None:
         """A sample step waits up to the answer window for the control that answers it
-        (unless the controller's token is gone: then the plant runs on its own grid)."""
-        if not (pace.window_ns and step.sample) or controller.gone.is_set():
+        (unless the controller's token is gone: then the plant runs on its own grid; a UDP
+        peer is never waited for)."""
+        if not (pace.window_ns and step.sample) or controller.gone.is_set() or self.udp:
             return
         waiting = time.monotonic_ns()
         answered = controls.wait_until(lambda: controls.newest is not None
@@ -572,6 +667,7 @@ class Emulator(PacedProcess[EmulatorOptions]):
 
     def _account(self, pace: _Pace, step: _Step) -> None:
         """The step's timing, the overrun policy, the once-a-second writes."""
+        self._hand_to_pmu()
         done = time.monotonic_ns()
         compute_us = (done - step.woke_ns - step.waited_ns) / 1e3  # the step's own work
         self.timing["compute"].add(compute_us)
@@ -638,6 +734,7 @@ class Emulator(PacedProcess[EmulatorOptions]):
             "stopped_by": self.stop.signal_name or "end",
             "realtime_warnings": self.warnings,
             "pmu": None if self.pmu is None else self.pmu.counters(),
+            "udp": None if self.udp is None else self.udp.counters(),
         }
 
     def _control_fates(self) -> dict:

@@ -618,14 +618,12 @@ class TwoAreaPlant:
         noise = 0.0 if self._source is None else self._source.meas_noise_pu
         return float(p78 + noise - self.p78_scheduled), 0.0, float(self.alg[dyn.A_U])
 
-    def upfc_circuit_current(self) -> complex:
-        """The current of tie circuit 7-8 a (the UPFC's) leaving its line-side node, pu on
-        100 MVA / 230 kV, at the bus voltages of the last evaluation (0 while it is open):
-        what a PMU at the UPFC measures."""
-        tie = self._topology_now[1][0]
-        v_out = self.v_bus[tie["series_out"]]
-        return complex(tie["y_a"] * (v_out - self.v_bus[tie["bus8"]])
-                       + 0.5j * tie["b_a"] * v_out)
+    @property
+    def tie_in_force(self) -> np.ndarray:
+        """The tie record (``dynamics.TIE_PARAMS``, length 1) of the topology in force: where
+        circuit 7-8 a runs in the bus vector and its data (0 while it is open). Shared, not
+        copied: a topology's record never changes."""
+        return self._topology_now[1]
 
     def outputs(self, x: np.ndarray, u: float = 0.0) -> np.ndarray:
         """The algebraic outputs (dynamics.ALG_NAMES) at (x, u) on the intact network, for

@@ -55,3 +55,19 @@ def test_stress_runs_a_hil_case_under_a_hog_on_every_core_and_stops_them(tmp_pat
     run = stress_run("siso", 3.0, "default", tmp_path / "siso")
     assert run["exit_code"] == 0 and run["steps"] == run["steps_planned"] == 150
     assert 0 <= run["answered_share"] <= 1 and isinstance(run["holds"], bool)
+
+
+@pytest.mark.slow
+def test_the_pmu_cost_bench_alternates_runs_and_counts_every_clients_frames():
+    from tools.bench.pmu_cost import CLIENTS, pmu_bench
+
+    result = pmu_bench(3.0, 1)
+    assert [run["case"] for run in result["runs"]] == ["plain", "pmu"]
+    plain, pmu = result["runs"]
+    assert plain["exit_code"] == pmu["exit_code"] == 0 and plain["steps"] == pmu["steps"]
+    assert plain["pmu"] is None and pmu["pmu"]["clients_accepted"] == CLIENTS
+    assert len(pmu["clients"]) == CLIENTS
+    for client in pmu["clients"]:  # every frame the server sent to it (150 in 3 s)
+        assert client["data_frames"] == pmu["pmu"]["frames_sent"]["data"] // CLIENTS
+        assert client["data_frames"] >= 100
+    assert isinstance(result["targets"]["within_1_1"], bool)

@@ -7,6 +7,7 @@ import math
 import socket
 import struct
 import subprocess
+import threading
 import time
 
 import c37118_client as std
@@ -77,15 +78,32 @@ def test_time_quality_brackets_the_lag_and_says_unknown_without_one():
     assert time_quality(20.0) == (7, 0xF)
 
 
+def test_the_upfc_current_times_its_node_voltage_is_the_plants_line_power():
+    """The PMU's IUPFC against the kernel's own P and Q of the UPFC line, mid-fault swing."""
+    from emulator import dynamics as dyn
+    from emulator.network import SERIES_NODE
+    from emulator.pmu import circuit_current
+    from emulator.scenarios import load_scenario
+
+    scenario = load_scenario("I-A")
+    plant = TwoAreaPlant(scenario.condition, "pi+st", 1e-3, events=scenario.events)
+    for _ in range(1500):
+        plant.step()
+    measured = plant.measurement()
+    power = plant.v_bus[plant.network.index(SERIES_NODE)] * circuit_current(
+        plant.v_bus, plant.tie_in_force[0]).conjugate()
+    assert power.real == pytest.approx(measured[dyn.A_PLINE], rel=1e-12)
+    assert power.imag == pytest.approx(measured[dyn.A_QLINE], rel=1e-9)
+
+
 # --- the server on its own, fed synthetic samples ------------------------------------------
 def _samples(plant, n: int, every_us: int = 20_000):
-    v = plant.v_bus.copy()
     plant.measurement()
     v = plant.v_bus.copy()
     for k in range(n):
         # bus 7's angle advances 2 pi 0.1 rad/s: 60.1 Hz
         rot = np.exp(1j * 2 * math.pi * 0.1 * k * every_us / 1e6)
-        yield Sample(k * every_us, math.nan, v * rot, 0.5 + 0.1j, 4.0, 0.5, 0.01 * k)
+        yield Sample(k * every_us, math.nan, v * rot, plant.tie_in_force, 4.0, 0.5, 0.01 * k)
 
 
 def test_a_slower_rate_sends_every_other_sample_and_frequency_follows_the_angle(plant):
@@ -306,3 +324,53 @@ def test_the_controller_fed_over_pdc_damps_as_over_zenoh(tmp_path, setting):
     assert stats["controls_applied"] == 600
     controller = json.loads((runs["pdc"] / "controller-stats.json").read_text())
     assert controller["pdc"]["data_frames"] == 600 and controller["pdc"]["rejected_total"] == 0
+
+
+def test_the_pdc_input_counts_what_it_cannot_take_and_samples_the_rest(plant):
+    """Against a stand-in PMU: a bad CRC, another IDCODE and a short data frame are counted;
+    the good frames become samples of the signal's change, answered by their stamp."""
+    from controller.pdc import PdcInput, locate
+
+    chans = channels(plant.network, IDCODE, 50, plant.has_upfc)
+    packer = c37118.DataPacker(chans.config)
+    listener = socket.create_server(("127.0.0.1", 0))
+    source = PdcInput(f"tcp/127.0.0.1:{listener.getsockname()[1]}", "P78", 0.01, "UADD",
+                      IDCODE)
+
+    def frame(k: int, p78_mw: float) -> bytes:
+        values = [0] + [1.0] * 12 + [60.0, 0.0, p78_mw, 0.5, 0.02] + [0] + [1.0] * 6 + [60.0,
+                                                                                       0.0]
+        return packer.pack(EPOCH, k * 20_000, tuple(values))
+
+    def serve():
+        conn, _ = listener.accept()
+        with conn:
+            conn.recv(100)  # the CFG-2 request
+            conn.sendall(c37118.encode_config(chans.config, EPOCH, 0))
+            conn.recv(100)  # turn on
+            broken = bytearray(frame(0, 400.0))
+            broken[-1] ^= 1
+            foreign = c37118.encode_header(IDCODE + 5, "x", EPOCH, 0)
+            short = c37118.frame(c37118.TYPE_DATA, IDCODE, EPOCH, 0, b"\0" * 8)
+            conn.sendall(frame(0, 400.0) + bytes(broken) + foreign + short + frame(1, 401.0))
+            time.sleep(0.5)
+
+    thread = threading.Thread(target=serve)
+    thread.start()
+    try:
+        source.open(5.0, lambda: False)
+        samples: list = []
+        until = time.monotonic() + 5
+        while len(samples) < 2 and time.monotonic() < until:
+            samples += source.samples(0.2)
+    finally:
+        source.close()
+        thread.join(5)
+        listener.close()
+    assert [s.values[0] for s in samples] == [0.0, pytest.approx(0.01)]  # 1 MW in pu
+    assert samples[1].values[2] == pytest.approx(0.02)  # UADD: the applied input
+    assert samples[1].seq == ANSWERS_BY_STAMP | (EPOCH * 10**6 + 20_000)
+    rejected = source.counters()["rejected"]
+    assert rejected["crc"] == 1 and rejected["idcode"] == 1 and rejected["size"] == 1
+    with pytest.raises(KeyError, match="no channel 'P99'"):
+        locate(chans.config, "P99")

@@ -356,14 +356,15 @@ def run_bench(repeats: int = 5, jit: bool = True, hil_s: float = 0.0,
               study: bool = False, soak_s: float = 0.0, stress_s: float = 0.0,
               stress_repeats: int = 3,
               stress_settings: tuple[str, ...] = ("default", "rt"), sweep_points: int = 0,
-              andes: bool = False) -> dict:
+              andes: bool = False, pmu_s: float = 0.0) -> dict:
     """Controller and plant; JIT start-up unless ``jit`` is False; real-time HIL runs of
     ``hil_s`` seconds when positive; the whole Table II study and the reduced adaptive study
     when ``study``; a soak of ``soak_s`` seconds of each plant in real time when positive;
     the HIL cases under a CPU hog on every core, ``stress_s`` seconds a run, when positive
     (``tools.bench.stress``); a sweep point's cost and a ``sweep_points`` sweep's throughput
     when positive (``tools.bench.sweeps``); ANDES's TDS against ours when ``andes``
-    (``tools.bench.andes_ratio``)."""
+    (``tools.bench.andes_ratio``); the PMU's cost to the paced loop in runs of ``pmu_s``
+    seconds when positive (``tools.bench.pmu_cost``)."""
     result = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                           "processor": platform.machine()},
               "controller": controller_bench(repeats), "addon": addon_bench(repeats),
@@ -389,6 +390,10 @@ def run_bench(repeats: int = 5, jit: bool = True, hil_s: float = 0.0,
         from tools.bench.andes_ratio import andes_ratio
 
         result["andes"] = andes_ratio()
+    if pmu_s > 0:
+        from tools.bench.pmu_cost import pmu_bench
+
+        result["pmu"] = pmu_bench(pmu_s)
     return result
 
 

@@ -117,6 +117,25 @@ def add_pdc_arguments(command: argparse.ArgumentParser) -> None:
                          help="the stream's IDCODE the commands go to (1)")
 
 
+def add_udp_arguments(command: argparse.ArgumentParser, role: str) -> None:
+    """Raw UDP I/O in the GTNET-SKT style (``bridge.udp_link``): emulator, controller."""
+    what = ("send the measurements and take the add-on input" if role == "emulator"
+            else "take the measurements and send the control")
+    command.add_argument("--udp-layout", type=Path, metavar="FILE.toml",
+                         help=f"{what} as raw UDP datagrams of this layout (one a sample, "
+                              f"big-endian 4-byte values: scenarios/udp/gtnet-skt.toml), "
+                              f"instead of Zenoh frames; off by default. Raw UDP has no "
+                              f"authentication: keep it on loopback or a closed network")
+    command.add_argument("--udp-listen", metavar="udp/HOST:PORT",
+                         help="where this process receives its datagrams")
+    command.add_argument("--udp-send", metavar="udp/HOST:PORT",
+                         help="where this process sends its datagrams")
+    if role == "emulator":
+        command.add_argument("--udp-await-controller", action="store_true",
+                             help="still wait for an upfc-hil controller's token before "
+                                  "starting (run sets it; a bench's UDP peer has none)")
+
+
 def setting_and_law(controller: str, law: str | None) -> tuple[str, str | None]:
     """``--controller pi+LAW`` (LAW not an add-on) is ``--controller pi --law LAW``; a law
     is the add-on of ``pi`` only."""

@@ -34,6 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sweep", type=int, default=0, metavar="N",
                         help="also time one sweep point against a Table II run and an N-point "
                              "sweep on the embedded Dask cluster (make bench: 300)")
+    parser.add_argument("--pmu", type=float, default=0.0, metavar="S",
+                        help="also time the emulator's step with the C37.118 PMU at 50 "
+                             "frames/s to 3 clients against without, alternating real-time runs "
+                             "of S seconds (make bench: 30)")
     parser.add_argument("--andes", action="store_true",
                         help="also time ANDES's TDS against ours on the textbook system with a "
                              "bus-8 fault (needs the extra: pip install -e '.[andes]')")
@@ -46,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
                        study=args.study, soak_s=args.soak, stress_s=args.stress,
                        stress_repeats=args.stress_repeats,
                        stress_settings=tuple(args.stress_settings), sweep_points=args.sweep,
-                       andes=args.andes)
+                       andes=args.andes, pmu_s=args.pmu)
     text = json.dumps(result, indent=2) + "\n"
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -9,6 +9,7 @@ from tools.cli.arguments import (
     add_pdc_arguments,
     add_process_arguments,
     add_ts_argument,
+    add_udp_arguments,
     options_from,
     positive_float,
     secured_session,
@@ -31,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_addon_arguments(parser)
     add_law_arguments(parser)
     add_pdc_arguments(parser)
+    add_udp_arguments(parser, "controller")
     add_process_arguments(parser)
 
 

@@ -6,6 +6,7 @@ from tools.cli.arguments import (
     add_ambient_arguments,
     add_pmu_arguments,
     add_process_arguments,
+    add_udp_arguments,
     controller_setting,
     options_from,
     positive_float,
@@ -49,6 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "plant, whose step is the controller's period: it waits rather "
                              "than step on a stale control; 0 for a faster plant)")
     add_pmu_arguments(parser)
+    add_udp_arguments(parser, "emulator")
     add_process_arguments(parser)
 
 

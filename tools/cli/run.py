@@ -4,6 +4,7 @@ The children get every flag they share with ``run`` from its parsed flags (``for
 flag added to ``emulator`` or ``controller`` and to ``run`` reaches the child unchanged."""
 
 import argparse
+import socket
 from pathlib import Path
 
 from bridge.security import add_security_arguments
@@ -44,6 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_ambient_arguments(parser)
     add_pmu_arguments(parser)
     add_pdc_arguments(parser)
+    parser.add_argument("--udp-layout", type=Path, metavar="FILE.toml",
+                        help="the pair speaks raw UDP datagrams of this layout (GTNET-SKT "
+                             "style, on two free loopback ports) instead of Zenoh frames")
     add_security_arguments(parser, run_makes_credentials=True)
     parser.add_argument("--insecure", action="store_true",
                         help="no authentication: anyone on this host can then actuate the "
@@ -75,11 +79,28 @@ def child_flags(args: argparse.Namespace, viewer: str | None) -> tuple[list[str]
     plant = setting if setting in ADDON_VARIANTS else "pi+st"
     addon = ["--addon", setting] if setting in ADDON_VARIANTS else \
         ([] if law is None else ["--law", law])
+    udp_emulator, udp_controller = _udp_ports(args)
     emulator = [*forward(args, _child_parser(emulator_command), _SET_BY_RUN), *both,
-                "--controller", plant, *(["--cpu", "0"] if args.pin else [])]
+                "--controller", plant, *(["--cpu", "0"] if args.pin else []), *udp_emulator]
     controller = [*forward(args, _child_parser(controller_command), _SET_BY_RUN), *both,
-                  *addon, *(["--cpu", "1"] if args.pin else [])]
+                  *addon, *(["--cpu", "1"] if args.pin else []), *udp_controller]
     return emulator, controller
+
+
+def _udp_ports(args: argparse.Namespace) -> tuple[list[str], list[str]]:
+    """``--udp-layout``: each child listens on a free loopback port and sends to the
+    other's (the layout itself is forwarded with the other flags)."""
+    if getattr(args, "udp_layout", None) is None:
+        return [], []
+    plant, controller = (f"udp/127.0.0.1:{free_udp_port()}" for _ in range(2))
+    return (["--udp-listen", plant, "--udp-send", controller, "--udp-await-controller"],
+            ["--udp-listen", controller, "--udp-send", plant])
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
 
 
 def run(args: argparse.Namespace) -> int:
