@@ -45,16 +45,6 @@ NAME_BYTES = 16
 """CFG-1/CFG-2 names: 16 bytes, ASCII, space padded."""
 
 
-def parse_address(text: str) -> tuple[str, int]:
-    """``tcp/HOST:PORT`` (the project's address form) as (host, port); port 0: any free one
-    (a server)."""
-    scheme, _, rest = text.partition("/")
-    host, _, port = rest.rpartition(":")
-    if scheme != "tcp" or not host or not port.isdigit() or not 0 <= int(port) < 65536:
-        raise ValueError(f"a C37.118 address is tcp/HOST:PORT, got {text!r}")
-    return host, int(port)
-
-
 def crc_ccitt(data: bytes) -> int:
     return binascii.crc_hqx(data, 0xFFFF)
 
@@ -88,6 +78,13 @@ class Phasor:
     """PHASOR_VOLTAGE or PHASOR_CURRENT."""
     unit: int = 0
     """PHUNIT's 24-bit scale (1e-5 V or A per bit of an integer phasor; unused for floats)."""
+    factor: float | None = None
+    """CFG-3's PHSCALE factor (V or A per bit), which takes the place of ``unit``."""
+
+    @property
+    def per_bit(self) -> float:
+        """Volts or amps per bit of an integer phasor."""
+        return self.unit * 1e-5 if self.factor is None else self.factor
 
 
 @dataclass(frozen=True)
@@ -206,7 +203,8 @@ def encode_config3(config: Config, soc: int, fracsec: int,
 
 
 def encode_header(idcode: int, text: str, soc: int, fracsec: int) -> bytes:
-    return frame(TYPE_HEADER, idcode, soc, fracsec, text.encode("ascii"))
+    """The header frame: ``text`` in ASCII (anything else replaced by "?")."""
+    return frame(TYPE_HEADER, idcode, soc, fracsec, text.encode("ascii", "replace"))
 
 
 def encode_command(idcode: int, command: int, soc: int = 0, fracsec: int = 0,
@@ -256,9 +254,9 @@ class Received:
     fracsec: int
     body: bytes
 
-    @property
-    def stamp_us(self) -> int:
-        return self.soc * TIME_BASE + (self.fracsec & 0xFFFFFF)
+    def stamp_us(self, time_base: int = TIME_BASE) -> int:
+        """The timestamp in microseconds since 1970, for the stream's ``time_base``."""
+        return self.soc * 1_000_000 + (self.fracsec & 0xFFFFFF) * 1_000_000 // time_base
 
     @property
     def time_quality(self) -> int:
@@ -269,11 +267,15 @@ class StreamSplitter:
     """Cuts a TCP byte stream into frames by FRAMESIZE, checking SYNC and the CRC.
 
     A bad frame is skipped and reported (``C37FrameError`` from ``frames``' iteration, with
-    ``sync``, ``size``, ``crc`` or ``type``); the next SYNC byte resynchronises the stream."""
+    ``sync``, ``size``, ``crc`` or ``type``); the next SYNC byte resynchronises the stream.
+    A FRAMESIZE above ``max_frame`` is refused before its body is waited for (a server that
+    takes only commands caps it low: garbage claiming 64 KB frames would otherwise cost a CRC
+    of 64 KB at every byte)."""
 
-    def __init__(self, limit: int = 1 << 20) -> None:
+    def __init__(self, limit: int = 1 << 20, max_frame: int = MAX_FRAME) -> None:
         self._buffer = bytearray()
         self.limit = limit
+        self.max_frame = max_frame
 
     def feed(self, data: bytes) -> None:
         self._buffer += data
@@ -292,9 +294,10 @@ class StreamSplitter:
                 continue
             size = int.from_bytes(buf[2:4], "big")
             ftype, version = buf[1] >> 4 & 0x7, buf[1] & 0xF
-            if size < MIN_FRAME or ftype not in TYPE_NAMES or version not in (1, 2):
+            if (not MIN_FRAME <= size <= self.max_frame or ftype not in TYPE_NAMES
+                    or version not in (1, 2)):
                 del buf[:1]
-                yield C37FrameError("size" if size < MIN_FRAME else "type",
+                yield C37FrameError("type" if MIN_FRAME <= size <= self.max_frame else "size",
                                     f"frame size {size}, type {ftype}, version {version}")
                 continue
             if len(buf) < size:
@@ -357,8 +360,11 @@ def parse_config(received: Received) -> Config:
         fmt, n_ph, n_an, n_dg = r.take("HHHH")
         read_name = r.name_var if cfg3 else (lambda: _text(r.raw(NAME_BYTES)))
         names = [read_name() for _ in range(n_ph + n_an + 16 * n_dg)]
+        factors: list[float | None] = [None] * n_ph
         if cfg3:
-            kinds = [r.take("HBBff")[1] >> 3 & 1 for _ in range(n_ph)]
+            scales = [r.take("HBBff") for _ in range(n_ph)]
+            kinds = [s[1] >> 3 & 1 for s in scales]
+            factors = [s[3] for s in scales]
             units = [0] * n_ph
             analog_units = tuple(0 for _ in range(n_an))
             r.raw(8 * n_an + 4 * n_dg + 13 + 8)
@@ -370,7 +376,7 @@ def parse_config(received: Received) -> Config:
             analog_units = r.take("I" * n_an)
             r.raw(4 * n_dg)
             fnom, cfgcnt = r.take("HH")
-        phasors = tuple(Phasor(names[i], kinds[i], units[i]) for i in range(n_ph))
+        phasors = tuple(Phasor(names[i], kinds[i], units[i], factors[i]) for i in range(n_ph))
         blocks.append(Block(station, idcode, phasors, tuple(names[n_ph : n_ph + n_an]),
                             n_dg, tuple(names[n_ph + n_an :]), fmt,
                             50.0 if fnom & 1 else 60.0, cfgcnt, tuple(analog_units)))
@@ -380,7 +386,8 @@ def parse_config(received: Received) -> Config:
 
 @dataclass(frozen=True)
 class Measured:
-    """One block of a data frame, in engineering units."""
+    """One block of a data frame: phasors (V, A), FREQ (Hz) and ROCOF (Hz/s) in engineering
+    units whatever the format; integer analogs as sent (ANUNIT's scaling is user-defined)."""
 
     stat: int
     phasors: tuple[complex, ...]
@@ -399,8 +406,8 @@ def _block_layout(b: Block) -> str:
 
 def _phasor(b: Block, j: int, first: float, second: float) -> complex:
     polar = b.fmt & FORMAT_POLAR
-    if not b.fmt & FORMAT_PHASOR_FLOAT:  # integers: PHUNIT's 1e-5 per bit, angles 1e-4 rad
-        scale = b.phasors[j].unit * 1e-5
+    if not b.fmt & FORMAT_PHASOR_FLOAT:  # integers: PHUNIT's (or PHSCALE's) per bit, 1e-4 rad
+        scale = b.phasors[j].per_bit
         if polar:
             first, second = (int(first) & 0xFFFF) * scale, second * 1e-4
         else:

@@ -21,6 +21,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from bridge.endpoints import parse_endpoint
 from bridge.udp_layout import REJECT_REASONS, DatagramError, Layout
 
 CONTROLLER_SIGNALS = ("sample", "time", "y", "y_ref", "u_applied")
@@ -29,15 +30,6 @@ counter, plant time, and the add-on's inputs (``bridge.wire``'s first three valu
 PLANT_SIGNALS = ("sample", "u")
 """What a control datagram carries: the sample it answers and the add-on input."""
 RECEIVE_BYTES = 65536
-
-
-def parse_udp_address(text: str) -> tuple[str, int]:
-    """``udp/HOST:PORT`` as (host, port)."""
-    scheme, _, rest = text.partition("/")
-    host, _, port = rest.rpartition(":")
-    if scheme != "udp" or not host or not port.isdigit() or not 0 <= int(port) < 65536:
-        raise ValueError(f"a UDP address is udp/HOST:PORT, got {text!r}")
-    return host, int(port)
 
 
 @dataclass
@@ -57,7 +49,9 @@ class UdpLink:
     send_to: str
     keep_all: bool = False
     """Queue every datagram (a side that samples on each) besides keeping the newest."""
-    rejected: dict[str, int] = field(default_factory=lambda: dict.fromkeys(REJECT_REASONS, 0))
+    rejected: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
+        (*REJECT_REASONS, "range", "unknown_answer"), 0))
+    """By reason: the layout's (size, nonfinite) and the receiver's own checks."""
     received: int = 0
     sent: int = 0
     send_errors: int = 0
@@ -75,8 +69,8 @@ class UdpLink:
 
     def start(self) -> None:
         """Bind and receive (ValueError when the address cannot be bound)."""
-        host, port = parse_udp_address(self.listen)
-        self.target = parse_udp_address(self.send_to)
+        host, port = parse_endpoint(self.listen, "udp")
+        self.target = parse_endpoint(self.send_to, "udp")
         sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET,
                              socket.SOCK_DGRAM)
         try:
@@ -97,7 +91,7 @@ class UdpLink:
         try:
             self._sock.sendto(self.outgoing.pack(values), self.target)
             self.sent += 1
-        except OSError:
+        except (OSError, ValueError):  # refused, or a value the layout cannot carry (NaN)
             self.send_errors += 1
 
     def take(self) -> Received | None:

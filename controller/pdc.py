@@ -33,14 +33,15 @@ from bridge.c37118 import (
     Measured,
     StreamSplitter,
     encode_command,
-    parse_address,
     parse_config,
 )
-from bridge.wire import ANSWERS_BY_STAMP, KIND_MEAS, LAYOUT_TWO_AREA, Frame
+from bridge.endpoints import parse_endpoint
+from bridge.wire import ANSWERS_BY_STAMP, KIND_MEAS, LAYOUT_TWO_AREA, SAMPLE_TIME_S, Frame
 
 CONFIG_WAIT_S = 5.0
 """How long the PMU may take to answer the CFG-2 request."""
-REJECT_REASONS = ("sync", "size", "type", "crc", "idcode", "nonfinite", "before_config")
+REJECT_REASONS = ("sync", "size", "type", "crc", "idcode", "nonfinite", "before_config",
+                  "config")
 
 
 class PdcClosedError(ConnectionError):
@@ -109,7 +110,9 @@ class PdcInput:
 
     def open(self, wait_s: float, stopped) -> None:
         """Connect (retrying up to ``wait_s``), take CFG-2, turn the stream on."""
-        host, port = parse_address(self.address)
+        host, port = parse_endpoint(self.address, "tcp")
+        if not 1 <= self.idcode <= 65535:
+            raise ValueError(f"--pdc-idcode must be 1..65535, got {self.idcode}")
         until = time.monotonic() + wait_s
         while True:
             try:
@@ -128,6 +131,10 @@ class PdcInput:
                 raise ConnectionError(f"the PMU at {self.address} sent no CFG-2 within "
                                       f"{CONFIG_WAIT_S:g} s (IDCODE {self.idcode}?)")
             self._read(0.2)
+        if self.config.rate != round(1.0 / SAMPLE_TIME_S):
+            raise ValueError(f"the PMU at {self.address} sends {self.config.rate} frames/s; "
+                             f"the controller samples at {SAMPLE_TIME_S * 1e3:g} ms: it needs "
+                             f"{round(1.0 / SAMPLE_TIME_S)} (--pmu-rate)")
         try:
             self._value = locate(self.config, self.signal)
         except KeyError as exc:
@@ -163,16 +170,20 @@ class PdcInput:
                 self.counts["rejected"][item.reason] += 1
             elif item.idcode != self.idcode:
                 self.counts["rejected"]["idcode"] += 1
-            elif item.ftype == TYPE_CFG2:
-                self.config = parse_config(item)
-                self._parser = DataParser(self.config)
+            elif item.ftype == TYPE_CFG2 and self.config is None:
+                try:
+                    self.config = parse_config(item)
+                    self._parser = DataParser(self.config)
+                except C37FrameError:
+                    self.counts["rejected"]["config"] += 1
             elif item.ftype != TYPE_DATA:
                 self.counts["other_frames"] += 1
             elif self._parser is None:
                 self.counts["rejected"]["before_config"] += 1
             else:
                 try:
-                    out.append((item.stamp_us, self._parser.parse(item)))
+                    blocks = self._parser.parse(item)
+                    out.append((item.stamp_us(self._parser.config.time_base), blocks))
                 except C37FrameError as exc:
                     self.counts["rejected"][exc.reason] += 1
         return out

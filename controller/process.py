@@ -312,7 +312,13 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
             # the stream on before the token: in lockstep the emulator starts on it
             source.open(o.wait_peer, self.stop.is_set)
         except ConnectionError as exc:
+            source.close()
+            events.undeclare()
             raise PeerMissingError(f"PDC: {exc}") from None
+        except BaseException:
+            source.close()
+            events.undeclare()
+            raise
         self._go_realtime()
         token = session.liveliness().declare_token(self.keys.alive("controller"))
         if isinstance(source, PdcInput):

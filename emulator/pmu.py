@@ -34,8 +34,12 @@ clock, so the STAT and time-quality bits say:
   time lags it: microseconds on a paced loop, a step or more after an overrun re-anchor,
   counted as ``lagging`` beyond 10 ms); otherwise (lockstep, or an epoch of the user's)
   "unknown" (7 and 0xF);
-- data error, trigger, configuration change, data modified and unlocked-time bits are 0:
-  the values are the model's own, the configuration never changes during a run.
+- STAT bits 5-4 (unlocked time) are 11, the longest bracket: the clock never locked;
+- data error, trigger, configuration change and data modified bits are 0: the values are the
+  model's own, the configuration never changes during a run.
+
+The stream carries the plant's own values: ``--meas-delay`` and the ambient measurement
+noise act on the Zenoh measurement frames (the controller's inputs), not on this instrument.
 """
 
 import math
@@ -74,9 +78,9 @@ from bridge.c37118 import (
     encode_config3,
     encode_header,
     fracsec_word,
-    parse_address,
     stamp_parts,
 )
+from bridge.endpoints import parse_endpoint
 from bridge.wire import SAMPLE_TIME_S
 from emulator.network import S_BASE_MVA, SERIES_NODE
 
@@ -92,6 +96,9 @@ POLL_S = 0.02
 """How long the thread waits for a sample before it looks at the sockets: commands are
 answered within this while no samples flow (during a run every sample wakes it)."""
 CLOSE_FLUSH_S = 2.0
+MAX_COMMAND = 1024
+"""The largest command frame taken (the extended frame's data is ignored anyway)."""
+COMMAND_BUFFER_BYTES = 64 << 10
 """At the end, how long the thread may take to send what is queued."""
 LAG_COUNTED_S = 0.01
 NOMINAL_HZ = 60.0
@@ -106,10 +113,6 @@ _KV = {1: 20.0, 2: 20.0, 3: 20.0, 4: 20.0}
 _KV_TRANSMISSION = 230.0
 REJECT_REASONS = ("sync", "size", "type", "crc", "unknown_idcode", "not_command",
                   "unknown_command")
-
-
-def is_loopback(host: str) -> bool:
-    return host == "localhost" or host.startswith("127.") or host == "::1"
 
 
 def _volts(bus: int) -> float:
@@ -201,7 +204,8 @@ def time_quality(lag_s: float) -> tuple[int, int]:
     return stat, message
 
 
-_STAT_NOT_SYNCED = 1 << 13
+_STAT_NOT_SYNCED = 1 << 13 | 0b11 << 4
+"""PMU sync bit 13 (not synchronised) and unlocked time 11 (> 1000 s: never locked)."""
 
 
 @dataclass
@@ -212,6 +216,7 @@ class PmuCounts:
     clients_refused: int = 0
     """Beyond MAX_CLIENTS."""
     clients_closed: int = 0
+    accept_errors: int = 0
     clients_dropped: dict[str, int] = field(default_factory=lambda: {"reset": 0, "slow": 0})
     frames_sent: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
         ("data", "header", "cfg1", "cfg2", "cfg3"), 0))
@@ -242,7 +247,7 @@ class PmuServer:
 
     def __init__(self, address: str, chans: Channels, realtime: bool,
                  epoch_us: int | None = None, header: str = "") -> None:
-        self.host, self.port = parse_address(address)
+        self.host, self.port = parse_endpoint(address, "tcp")
         self.chans = chans
         self.config = chans.config
         self.realtime = realtime
@@ -253,10 +258,9 @@ class PmuServer:
         self.period_us = TIME_BASE // self.config.rate
         self._packer = DataPacker(self.config)
         self._pending: queue.SimpleQueue[Sample | None] = queue.SimpleQueue()
-        """The loop's samples (None: close), the server thread's wake-up: a put costs the
-        loop a few microseconds, a socket-pair byte three times that (measured)."""
+        """The loop's samples (None: close), the server thread's wake-up: a put cost the
+        loop ~15 us after its sleep, a socket-pair byte ~25 us (measured on this VM)."""
         self._clients: dict[int, _Client] = {}
-        self._selector = selectors.DefaultSelector()
         self._listener: socket.socket | None = None
         self._thread: threading.Thread | None = None
         self._freq_state = [(math.nan, NOMINAL_HZ, -1) for _ in self.config.blocks]
@@ -278,6 +282,7 @@ class PmuServer:
         sock.setblocking(False)
         self.port = sock.getsockname()[1]
         self._listener = sock
+        self._selector = selectors.DefaultSelector()
         self._selector.register(sock, selectors.EVENT_READ, "accept")
         self._thread = threading.Thread(target=self._serve, name="pmu", daemon=True)
         self._thread.start()
@@ -316,8 +321,7 @@ class PmuServer:
     def _serve(self) -> None:
         try:
             while self._publish_pending():
-                for key, events in self._selector.select(timeout=0):
-                    self._ready(key, events)
+                pass
             self._flush_all(time.monotonic() + CLOSE_FLUSH_S)
         except Exception as exc:  # the PMU may fail; the plant runs on
             self.counts.error = f"{type(exc).__name__}: {exc}"
@@ -345,13 +349,17 @@ class PmuServer:
             sock, peer = self._listener.accept()
         except BlockingIOError:
             return
+        except OSError:  # aborted before accepted, out of descriptors: the next one may do
+            self.counts.accept_errors += 1
+            return
         if len(self._clients) >= MAX_CLIENTS:
             self.counts.clients_refused += 1
             sock.close()
             return
         sock.setblocking(False)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        client = _Client(sock, f"{peer[0]}:{peer[1]}")
+        client = _Client(sock, f"{peer[0]}:{peer[1]}",
+                         StreamSplitter(limit=COMMAND_BUFFER_BYTES, max_frame=MAX_COMMAND))
         self._clients[sock.fileno()] = client
         self._selector.register(sock, selectors.EVENT_READ, client)
         self.counts.clients_accepted += 1
@@ -411,13 +419,20 @@ class PmuServer:
                                         for _ in self.config.blocks))
         return encode_config(self.config, soc, fracsec, TYPE_CFG1 if cmd == CMD_CFG1 else 3)
 
+    def _poll_sockets(self) -> None:
+        for key, events in self._selector.select(timeout=0):
+            self._ready(key, events)
+
     def _publish_pending(self) -> bool:
-        """The data frames of the samples the loop handed over, waiting up to POLL_S for the
-        first; False once the loop closed the server."""
+        """The sockets' news (connections, commands: a client's "turn on" is taken before
+        the first sample that it asks for), then the data frames of the samples the loop
+        handed over, waiting up to POLL_S for the first; False once the loop closed."""
         try:
             sample = self._pending.get(timeout=POLL_S)
         except queue.Empty:
+            self._poll_sockets()
             return True
+        self._poll_sockets()
         while sample is not None:
             self._publish(sample)
             try:
@@ -507,10 +522,13 @@ class PmuServer:
 
     def _flush_all(self, until: float) -> None:
         """At the end: what each client still has queued, for at most until - now."""
-        while any(c.out for c in self._clients.values()) and time.monotonic() < until:
-            for key, events in self._selector.select(timeout=0.05):
-                if isinstance(key.data, _Client) and events & selectors.EVENT_WRITE:
-                    self._send(key.data)
+        while time.monotonic() < until:
+            behind = [c for c in self._clients.values() if c.out]
+            if not behind:
+                return
+            for client in behind:
+                self._send(client)
+            time.sleep(0.01)
 
     def _drop(self, client: _Client, reason: str | None) -> None:
         if self._clients.pop(client.sock.fileno(), None) is None:

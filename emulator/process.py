@@ -36,9 +36,9 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from bridge.c37118 import parse_address
 from bridge.clock import PacingClock
 from bridge.delay import DelayLine
+from bridge.endpoints import exposure, parse_endpoint
 from bridge.entities import EMULATOR, legends
 from bridge.runtime import (
     NewestFrame,
@@ -68,6 +68,7 @@ from bridge.wire import (
     LAYOUT_SISO,
     LAYOUT_TWO_AREA,
     SAMPLE_TIME_S,
+    VALUE_LIMIT,
     Frame,
     FrameDecoder,
     Keys,
@@ -75,7 +76,7 @@ from bridge.wire import (
     encode_meas,
 )
 from emulator import dynamics as dyn
-from emulator.pmu import PmuServer, Sample, channels, is_loopback
+from emulator.pmu import PmuServer, Sample, channels
 from emulator.scenarios import load_scenario, with_ambient
 from emulator.siso_rig import SisoRig
 from emulator.two_area import TwoAreaPlant, plant_setting
@@ -348,6 +349,12 @@ class Emulator(PacedProcess[EmulatorOptions]):
             raise ValueError("--pmu serves the two-area plant's phasors: the SISO plant has "
                              "no buses")
         plant = self.plant
+        if abs(self.every * plant.dt - SAMPLE_TIME_S) > 1e-9:
+            raise ValueError(f"--pmu frames the controller's samples: --dt {plant.dt:g} must "
+                             f"divide {SAMPLE_TIME_S:g} s")
+        if o.pmu_epoch is not None and not 0 <= o.pmu_epoch < 2**32 - o.duration - 1:
+            raise ValueError(f"--pmu-epoch must be Unix seconds that SOC (32 bits) can hold "
+                             f"to the end of the run, got {o.pmu_epoch:g}")
         chans = channels(plant.network, o.pmu_idcode, o.pmu_rate, plant.has_upfc)
         header = (f"upfc-hil emulator PMU: Kundur two-area system, scenario {o.scenario}, "
                   f"run {o.run_id}. Positive-sequence phasors of the network solution, RMS "
@@ -388,9 +395,13 @@ class Emulator(PacedProcess[EmulatorOptions]):
         sample = got.values.get("sample")
         answers = self.udp_samples.get(int(sample), -1) if sample is not None else \
             self.outbox.meas_seq - 1
+        u = got.values["u"]
+        if answers < 0 or abs(u) > VALUE_LIMIT:  # as the Zenoh frames' checks count them
+            self.udp.rejected["unknown_answer" if answers < 0 else "range"] += 1
+            return None
         self.udp_controls += 1
         return Frame(KIND_CTRL, self.udp_controls, self.plant.time, got.arrived_ns,
-                     answers=answers, u=got.values["u"])
+                     answers=answers, u=u)
 
     def _offer_pmu(self, seq: int, measured: np.ndarray, u_applied: float) -> None:
         """The sample's values for the PMU's thread (known by their stamp before they leave:
@@ -427,8 +438,8 @@ class Emulator(PacedProcess[EmulatorOptions]):
             self.udp.start()
             print(f"emulator: UDP I/O ({self.options.udp_layout}): measurements to "
                   f"{self.udp.send_to}, the add-on input on {self.udp.listen}"
-                  + ("" if is_loopback(self.udp.listen.partition("/")[2].rpartition(":")[0])
-                     else "; not loopback: raw UDP has no authentication"), flush=True)
+                  + exposure(parse_endpoint(self.udp.listen, "udp")[0], "raw UDP"),
+                  flush=True)
         try:
             self._session_pmu(session)
         finally:
@@ -440,12 +451,9 @@ class Emulator(PacedProcess[EmulatorOptions]):
             self._serve(session)
             return
         self.pmu.start()
-        host, _ = parse_address(self.options.pmu or "")
-        print(f"emulator: PMU (IEEE C37.118.2) on tcp/{host}:{self.pmu.port}, "
+        print(f"emulator: PMU (IEEE C37.118.2) on tcp/{self.pmu.host}:{self.pmu.port}, "
               f"{self.options.pmu_rate} frames/s, IDCODE {self.options.pmu_idcode}"
-              + ("" if is_loopback(host) else "; not loopback: C37.118 has no "
-                 "authentication, anyone reaching the port can read and command it"),
-              flush=True)
+              + exposure(self.pmu.host, "C37.118"), flush=True)
         try:
             self._serve(session)
         finally:

@@ -2,6 +2,7 @@
 written from the standard (tests/c37118_client.py, not the server's code) and Wireshark's
 dissector (tests/tshark_synphasor.py)."""
 
+import contextlib
 import json
 import math
 import socket
@@ -326,6 +327,28 @@ def test_the_controller_fed_over_pdc_damps_as_over_zenoh(tmp_path, setting):
     assert controller["pdc"]["data_frames"] == 600 and controller["pdc"]["rejected_total"] == 0
 
 
+def _stand_in_pmu(config, payload: bytes):
+    """A one-connection PMU on loopback: answers the CFG-2 request with ``config``'s, then
+    sends ``payload`` after the turn-on; returns (address, thread)."""
+    listener = socket.create_server(("127.0.0.1", 0))
+
+    def serve():
+        with listener:
+            conn, _ = listener.accept()
+            with conn:
+                conn.settimeout(5)
+                conn.recv(100)  # the CFG-2 request
+                conn.sendall(c37118.encode_config(config, EPOCH, 0))
+                with contextlib.suppress(OSError):
+                    conn.recv(100)  # turn on
+                    conn.sendall(payload)
+                    conn.recv(100)  # until the client goes
+
+    thread = threading.Thread(target=serve)
+    thread.start()
+    return f"tcp/127.0.0.1:{listener.getsockname()[1]}", thread
+
+
 def test_the_pdc_input_counts_what_it_cannot_take_and_samples_the_rest(plant):
     """Against a stand-in PMU: a bad CRC, another IDCODE and a short data frame are counted;
     the good frames become samples of the signal's change, answered by their stamp."""
@@ -333,30 +356,19 @@ def test_the_pdc_input_counts_what_it_cannot_take_and_samples_the_rest(plant):
 
     chans = channels(plant.network, IDCODE, 50, plant.has_upfc)
     packer = c37118.DataPacker(chans.config)
-    listener = socket.create_server(("127.0.0.1", 0))
-    source = PdcInput(f"tcp/127.0.0.1:{listener.getsockname()[1]}", "P78", 0.01, "UADD",
-                      IDCODE)
 
     def frame(k: int, p78_mw: float) -> bytes:
         values = [0] + [1.0] * 12 + [60.0, 0.0, p78_mw, 0.5, 0.02] + [0] + [1.0] * 6 + [60.0,
                                                                                        0.0]
         return packer.pack(EPOCH, k * 20_000, tuple(values))
 
-    def serve():
-        conn, _ = listener.accept()
-        with conn:
-            conn.recv(100)  # the CFG-2 request
-            conn.sendall(c37118.encode_config(chans.config, EPOCH, 0))
-            conn.recv(100)  # turn on
-            broken = bytearray(frame(0, 400.0))
-            broken[-1] ^= 1
-            foreign = c37118.encode_header(IDCODE + 5, "x", EPOCH, 0)
-            short = c37118.frame(c37118.TYPE_DATA, IDCODE, EPOCH, 0, b"\0" * 8)
-            conn.sendall(frame(0, 400.0) + bytes(broken) + foreign + short + frame(1, 401.0))
-            time.sleep(0.5)
-
-    thread = threading.Thread(target=serve)
-    thread.start()
+    broken = bytearray(frame(0, 400.0))
+    broken[-1] ^= 1
+    foreign = c37118.encode_header(IDCODE + 5, "x", EPOCH, 0)
+    short = c37118.frame(c37118.TYPE_DATA, IDCODE, EPOCH, 0, b"\0" * 8)
+    address, thread = _stand_in_pmu(chans.config, frame(0, 400.0) + bytes(broken) + foreign
+                                    + short + frame(1, 401.0))
+    source = PdcInput(address, "P78", 0.01, "UADD", IDCODE)
     try:
         source.open(5.0, lambda: False)
         samples: list = []
@@ -366,7 +378,6 @@ def test_the_pdc_input_counts_what_it_cannot_take_and_samples_the_rest(plant):
     finally:
         source.close()
         thread.join(5)
-        listener.close()
     assert [s.values[0] for s in samples] == [0.0, pytest.approx(0.01)]  # 1 MW in pu
     assert samples[1].values[2] == pytest.approx(0.02)  # UADD: the applied input
     assert samples[1].seq == ANSWERS_BY_STAMP | (EPOCH * 10**6 + 20_000)
@@ -374,3 +385,48 @@ def test_the_pdc_input_counts_what_it_cannot_take_and_samples_the_rest(plant):
     assert rejected["crc"] == 1 and rejected["idcode"] == 1 and rejected["size"] == 1
     with pytest.raises(KeyError, match="no channel 'P99'"):
         locate(chans.config, "P99")
+
+
+def test_the_pdc_input_refuses_a_stream_at_another_rate_than_its_samples(plant):
+    from controller.pdc import PdcInput
+
+    chans = channels(plant.network, IDCODE, 25, plant.has_upfc)
+    address, thread = _stand_in_pmu(chans.config, b"")
+    source = PdcInput(address, "P78", 0.01, "UADD", IDCODE)
+    try:
+        with pytest.raises(ValueError, match="25 frames/s"):
+            source.open(5.0, lambda: False)
+    finally:
+        source.close()
+        thread.join(5)
+
+
+def test_garbage_claiming_huge_frames_is_refused_without_waiting_for_it():
+    """A command-taking splitter refuses a FRAMESIZE above its cap at once, byte by byte,
+    and finds the genuine command after 4 kB of such garbage."""
+    splitter = c37118.StreamSplitter(limit=64 << 10, max_frame=1024)
+    splitter.feed(b"\xaa\x41\xff\xff" * 1024 + std.command_frame(IDCODE, std.CMD_ON))
+    items = list(splitter.frames())
+    assert isinstance(items[-1], c37118.Received) and c37118.command_of(items[-1]) == 2
+    assert {type(i) for i in items[:-1]} == {c37118.C37FrameError}
+
+
+def test_an_integer_stream_from_a_bench_decodes_as_the_standards_client_decodes_it():
+    """Integer rectangular phasors, integer FREQ/DFREQ and analogs (not what our PMU sends,
+    what a bench may): our parser against the client written from the standard."""
+    block = c37118.Block("BENCH", 9, (c37118.Phasor("VA", c37118.PHASOR_VOLTAGE, 1000),),
+                         ("P",), fmt=0, analog_units=(0,))
+    config = c37118.Config(9, (block,), 50)
+    cfg2 = c37118.encode_config(config, EPOCH, 0)
+    body = struct.pack(">Hhhhhh", 0, 12000, -3400, 25, -150, 777)
+    data = c37118.frame(c37118.TYPE_DATA, 9, EPOCH, 20_000, body)
+    splitter = c37118.StreamSplitter()
+    splitter.feed(cfg2 + data)
+    received_cfg, received_data = splitter.frames()
+    ours = c37118.DataParser(c37118.parse_config(received_cfg)).parse(received_data)[0]
+    theirs = std.parse_frame(data, std.parse_frame(cfg2).body).body[0]
+    assert ours.phasors[0] == pytest.approx(theirs["phasors"][0])  # 1e-2 V a bit
+    assert ours.phasors[0] == pytest.approx(complex(120.0, -34.0))
+    assert (ours.freq_hz, ours.rocof_hz_s) == pytest.approx((theirs["freq"], theirs["dfreq"]))
+    assert (ours.freq_hz, ours.rocof_hz_s) == pytest.approx((60.025, -1.5))
+    assert ours.analogs == (777.0,) and theirs["analogs"] == [777]

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tools.cli.run import free_udp_port
+from tools.cli.run import free_udp_ports
 from tools.drivers.pair import child_commands, free_port, stop_process
 
 LAYOUT = Path(__file__).parents[1] / "scenarios" / "udp" / "gtnet-skt.toml"
@@ -22,9 +22,10 @@ CONTROL = struct.Struct(">if")  # sample, u
 
 @pytest.mark.slow
 def test_a_lost_peer_is_held_then_tripped_and_a_bad_datagram_counted(tmp_path):
-    """A peer that answers 50 samples with u = 0.01, sends one datagram of the wrong size,
-    then falls silent: the plant holds 0.01, then its watchdog returns the input to 0."""
-    plant_port, peer_port = free_udp_port(), free_udp_port()
+    """A peer that answers 50 samples with u = 0.01, sends one datagram of the wrong size and
+    one answering a sample never sent, then falls silent: the plant holds 0.01, then its
+    watchdog returns the input to 0."""
+    plant_port, peer_port = free_udp_ports(2)
     emulator_cmd, _ = child_commands(
         "I-A", 3.0, tmp_path, "realtime", "udp", free_port(),
         ["--udp-layout", str(LAYOUT), "--udp-listen", f"udp/127.0.0.1:{plant_port}",
@@ -49,12 +50,14 @@ def test_a_lost_peer_is_held_then_tripped_and_a_bad_datagram_counted(tmp_path):
                 peer.sendto(CONTROL.pack(sample, 0.01), ("127.0.0.1", plant_port))
             elif len(samples) == 51:
                 peer.sendto(b"\x00\x01\x02", ("127.0.0.1", plant_port))
+                peer.sendto(CONTROL.pack(10**6, 0.02), ("127.0.0.1", plant_port))  # never sent
         emulator.wait(30)
     finally:
         stop_process(emulator)
         peer.close()
     stats = json.loads((tmp_path / "emulator-stats.json").read_text())
-    assert stats["udp"]["received"] == 50 and stats["udp"]["rejected"]["size"] == 1
+    assert stats["udp"]["received"] == 51 and stats["udp"]["rejected"]["size"] == 1
+    assert stats["udp"]["rejected"]["unknown_answer"] == 1
     assert stats["watchdog"]["trips"] == 1
     assert len(samples) == 150 and [s[0] for s in samples] == list(range(150))
     assert samples[0][3] == pytest.approx(4.0, abs=0.1)  # P78 pu at the operating point

@@ -92,15 +92,21 @@ def _udp_ports(args: argparse.Namespace) -> tuple[list[str], list[str]]:
     other's (the layout itself is forwarded with the other flags)."""
     if getattr(args, "udp_layout", None) is None:
         return [], []
-    plant, controller = (f"udp/127.0.0.1:{free_udp_port()}" for _ in range(2))
+    plant, controller = (f"udp/127.0.0.1:{port}" for port in free_udp_ports(2))
     return (["--udp-listen", plant, "--udp-send", controller, "--udp-await-controller"],
             ["--udp-listen", controller, "--udp-send", plant])
 
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
+def free_udp_ports(n: int) -> list[int]:
+    """``n`` distinct free loopback UDP ports (all held while picked)."""
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
+    try:
+        for sock in socks:
+            sock.bind(("127.0.0.1", 0))
+        return [sock.getsockname()[1] for sock in socks]
+    finally:
+        for sock in socks:
+            sock.close()
 
 
 def run(args: argparse.Namespace) -> int:
