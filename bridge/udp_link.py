@@ -32,6 +32,15 @@ PLANT_SIGNALS = ("sample", "u")
 RECEIVE_BYTES = 65536
 
 
+def udp_requested(layout: object, listen: object, send: object) -> bool:
+    """Whether a process's UDP flags ask for UDP I/O: all three, or none (ValueError for
+    some but not all)."""
+    given = [v is not None for v in (layout, listen, send)]
+    if any(given) and not all(given):
+        raise ValueError("UDP I/O needs --udp-layout, --udp-listen and --udp-send")
+    return all(given)
+
+
 @dataclass
 class Received:
     values: dict[str, float]

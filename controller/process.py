@@ -48,6 +48,7 @@ from bridge.runtime import (
 )
 from bridge.session import realtime_publisher
 from bridge.stats import Timings
+from bridge.udp_link import udp_requested
 from bridge.wire import (
     ADDON_VARIANTS,
     EVENT_STOP,
@@ -140,9 +141,7 @@ def check_options(options: ControllerOptions) -> None:
                          f"deadline={options.deadline}")
     if options.addon not in ADDON_VARIANTS:
         raise ValueError(f"add-on must be one of {ADDON_VARIANTS}, got {options.addon!r}")
-    udp = [options.udp_layout, options.udp_listen, options.udp_send]
-    if any(v is not None for v in udp) and not all(v is not None for v in udp):
-        raise ValueError("UDP I/O needs --udp-layout, --udp-listen and --udp-send")
+    udp_requested(options.udp_layout, options.udp_listen, options.udp_send)
     if options.pdc is not None and options.udp_layout is not None:
         raise ValueError("one input at a time: --pdc or --udp-layout")
 
@@ -311,13 +310,11 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         try:
             # the stream on before the token: in lockstep the emulator starts on it
             source.open(o.wait_peer, self.stop.is_set)
-        except ConnectionError as exc:
+        except BaseException as exc:
             source.close()
             events.undeclare()
-            raise PeerMissingError(f"PDC: {exc}") from None
-        except BaseException:
-            source.close()
-            events.undeclare()
+            if isinstance(exc, ConnectionError):
+                raise PeerMissingError(f"PDC: {exc}") from None
             raise
         self._go_realtime()
         token = session.liveliness().declare_token(self.keys.alive("controller"))

@@ -65,6 +65,7 @@ from bridge.c37118 import (
     PHASOR_VOLTAGE,
     TIME_BASE,
     TYPE_CFG1,
+    TYPE_CFG2,
     TYPE_COMMAND,
     Block,
     C37FrameError,
@@ -417,7 +418,7 @@ class PmuServer:
             return encode_config3(self.config, soc, fracsec,
                                   tuple(Placement(window_us=window, group_delay_us=window // 2)
                                         for _ in self.config.blocks))
-        return encode_config(self.config, soc, fracsec, TYPE_CFG1 if cmd == CMD_CFG1 else 3)
+        return encode_config(self.config, soc, fracsec, TYPE_CFG1 if cmd == CMD_CFG1 else TYPE_CFG2)
 
     def _poll_sockets(self) -> None:
         for key, events in self._selector.select(timeout=0):
@@ -491,8 +492,7 @@ class PmuServer:
             dt = (s.plant_us - last_us) / 1e6
             step = (angle - last_angle + math.pi) % (2 * math.pi) - math.pi
             freq = NOMINAL_HZ + step / (2 * math.pi * dt)
-            rocof = (freq - last_freq) / dt if last_us >= 0 and math.isfinite(last_angle) \
-                else 0.0
+            rocof = (freq - last_freq) / dt
         self._freq_state[i] = (angle, freq, s.plant_us)
         return freq, rocof
 

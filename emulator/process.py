@@ -53,7 +53,7 @@ from bridge.runtime import (
 from bridge.session import realtime_publisher
 from bridge.stats import OutputError, Timings
 from bridge.udp_layout import load_layout
-from bridge.udp_link import CONTROLLER_SIGNALS, PLANT_SIGNALS, UdpLink
+from bridge.udp_link import CONTROLLER_SIGNALS, PLANT_SIGNALS, UdpLink, udp_requested
 from bridge.wire import (
     ANSWERS_BY_STAMP,
     EVENT_NAMES,
@@ -322,11 +322,8 @@ class Emulator(PacedProcess[EmulatorOptions]):
         """The raw UDP link (``--udp-layout``), not yet bound (ValueError for a bad layout,
         a missing address, or lockstep: UDP has no answer to wait for)."""
         o = self.options
-        given = [o.udp_layout is not None, o.udp_listen is not None, o.udp_send is not None]
-        if not any(given):
+        if not udp_requested(o.udp_layout, o.udp_listen, o.udp_send):
             return None
-        if not all(given):
-            raise ValueError("UDP I/O needs --udp-layout, --udp-listen and --udp-send")
         if o.mode != "realtime":
             raise ValueError("UDP I/O runs in real time: a lost datagram is a held input, "
                              "not a lockstep to wait on")
