@@ -180,17 +180,22 @@ class PeerMissingError(TimeoutError):
     """A peer did not appear (or answer) within its timeout."""
 
 
-def wait_for(event: threading.Event, timeout_s: float, what: str, stop: StopFlag) -> None:
-    """Wait for ``event``, printing what is awaited; PeerMissingError after ``timeout_s``."""
+def wait_for(event: threading.Event, timeout_s: float, what: str, stop: StopFlag,
+             unless: threading.Event | None = None) -> bool:
+    """Wait for ``event``: True once it is set, False once ``unless`` is (the wait made
+    moot); PeerMissingError after ``timeout_s``, KeyboardInterrupt on the stop flag."""
     step = 0.05
     waited = 0.0
     while not event.wait(step):
+        if unless is not None and unless.is_set():
+            return False
         waited += step
         if stop.is_set():
             raise KeyboardInterrupt
         if waited >= timeout_s:
             raise PeerMissingError(f"no {what} after {timeout_s:g} s: is the other process "
                                    f"running on the same prefix and endpoints?")
+    return True
 
 
 CLOSE_TIMEOUT_S = 5.0

@@ -29,6 +29,7 @@ new stream from 0, and the grid is phased again; nothing measured before the res
 
 import math
 import queue
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,6 +81,8 @@ REPHASE_TOLERANCE_S = 0.0003
 SILENCE_S = 1.0
 """In real time, no measurement for this long means the emulator is gone (a fallback to its
 liveliness token, which a loaded machine can deliver late)."""
+STOP_EVENT_GRACE_S = 0.5
+"""How long the stop event is awaited after the emulator went, before it counts as a crash."""
 _LEAD_NS = round(SAMPLE_LEAD_S * 1e9)
 _TOLERANCE_NS = round(REPHASE_TOLERANCE_S * 1e9)
 TIMING = ("wake_jitter", "measurement_age", "compute", "publish")
@@ -191,7 +194,7 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         self.last_status = -1
         self.state_changes = 0
         self.silent_stop = False
-        self.emulator_stopped = False
+        self.emulator_stopped = threading.Event()
         """The emulator ended its run (its stop event): not a restart to wait for."""
         self.emulator_restarts = 0
         self.emulator_stalls = 0
@@ -337,7 +340,8 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
     def _run_fed(self, source: PdcInput | UdpSource, emulator: PeerWatch) -> None:
         last = time.monotonic_ns()
         deadline_ns = self.options.deadline * 1e9
-        while not (self.stop.is_set() or self.emulator_stopped or self._duration_over()):
+        while not (self.stop.is_set() or self.emulator_stopped.is_set() or
+                   self._duration_over()):
             try:
                 frames = source.samples(0.05)
             except PdcClosedError as exc:
@@ -365,7 +369,7 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
     def _on_event(self, sample: zenoh.Sample) -> None:
         frame = self.event_decoder.decode(sample.payload.to_bytes())
         if frame is not None and frame.code == EVENT_STOP:
-            self.emulator_stopped = True
+            self.emulator_stopped.set()
 
     def _emulator_came_back(self, measurements: NewestFrame, emulator: PeerWatch) -> bool:
         """After the loop ended: wait for the emulator to publish again, unless the run
@@ -374,7 +378,10 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         for a while (a stalled host), is carried on with as it was: resetting the
         identifier then made the SISO plant diverge under a CPU hog on each core."""
         o = self.options
-        if self.stop.is_set() or self.emulator_stopped or self._duration_over():
+        # the stop event can trail the token's end (Zenoh sends liveliness declarations
+        # ahead of queued data): waiting for a restart without it cost the whole wait_peer
+        if self.emulator_stopped.wait(STOP_EVENT_GRACE_S) or self.stop.is_set() or \
+                self._duration_over():
             return False
         how = "vanished" if emulator.gone.is_set() else f"was silent for {SILENCE_S:g} s"
         print(f"controller: the emulator {how} without stopping; waiting up to "
@@ -384,7 +391,10 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         self.decoder.restart()
         self.event_decoder.restart()
         try:
-            wait_for(measurements.arrived, o.wait_peer, "restarted emulator", self.stop)
+            if not wait_for(measurements.arrived, o.wait_peer, "restarted emulator", self.stop,
+                            unless=self.emulator_stopped):
+                print("controller: the emulator's stop event came; stopping", flush=True)
+                return False
         except PeerMissingError:
             return False
         first = measurements.newest

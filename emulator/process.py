@@ -84,6 +84,8 @@ from emulator.two_area import TwoAreaPlant, plant_setting
 STOP_REPEATS = 3
 """How many times the stop event goes out (a lost one made the controller wait for a restart:
 seen once in nine runs at 1 % loss over UDP)."""
+STOP_SPACING_S = 0.02
+"""The pause before each repeat: long enough for a full send buffer to drain."""
 _PUBLISHED_KEEP = 4096
 TWIN_QUERY_S = 10.0
 """Bound on the query for another emulator's liveliness token."""
@@ -223,8 +225,11 @@ class Outbox:
 
     def stops(self, plant_time: float, repeats: int) -> None:
         """The stop event (again): on a lossy link the one frame that ends the controller's
-        run is sent a few times (the controller takes the first; the rest are duplicates)."""
+        run is sent a few times (the controller takes the first; the rest are duplicates),
+        ``STOP_SPACING_S`` apart: back to back, one full socket buffer could swallow all of
+        them (a controller over UDP at 1 % loss once saw none and waited for a restart)."""
         for _ in range(repeats):
+            time.sleep(STOP_SPACING_S)
             self.event(plant_time, EVENT_STOP)
 
 

@@ -3,6 +3,9 @@ their flags, and ``upfc-hil run`` passing its flags on to both children."""
 
 import argparse
 import dataclasses
+import socket
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import pytest
 
@@ -11,7 +14,9 @@ from emulator.process import EmulatorOptions
 from tools.cli import COMMANDS, build_parser
 from tools.cli import controller as controller_command
 from tools.cli import emulator as emulator_command
+from tools.cli.arguments import writable_dir
 from tools.cli.run import child_flags
+from tools.drivers.pair import free_ports
 
 NOT_FLAGS = {"session", "max_catchup", "record_every"}
 """Option fields the command line sets itself or leaves at their defaults."""
@@ -77,3 +82,29 @@ def test_insecure_contradicting_credentials_is_an_error():
 def test_run_with_defaults_passes_only_the_setting():
     args = build_parser().parse_args(["run"])
     assert child_flags(args, None) == (["--controller", "pi+st"], ["--addon", "pi+st"])
+
+
+def test_two_processes_checking_one_output_folder_at_once(tmp_path):
+    """The emulator and the controller of a run check the same folder together: each probe is
+    its own (a shared one, removed by the other, failed a CI run with ENOENT)."""
+    def check() -> None:
+        for _ in range(300):
+            writable_dir(tmp_path)
+
+    with ThreadPoolExecutor(2) as pool:
+        for done in [pool.submit(check) for _ in range(2)]:
+            done.result()
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("kind", [socket.SOCK_STREAM, socket.SOCK_DGRAM])
+def test_free_ports_lie_outside_the_ephemeral_range(kind):
+    """A port a child binds later is not one a connect() may take meanwhile."""
+    low, high = (int(v) for v in
+                 Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split())
+    ports = free_ports(4, kind)
+    assert len(set(ports)) == 4
+    for port in ports:
+        assert not low <= port <= high
+        with socket.socket(socket.AF_INET, kind) as sock:
+            sock.bind(("127.0.0.1", port))

@@ -7,12 +7,15 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from bridge.session import SessionOptions
+from controller.process import STOP_EVENT_GRACE_S, ControllerOptions, ControllerProcess
 from emulator import dynamics as dyn
 from emulator.scenarios import builtin
 from tools.drivers.batch import simulate
@@ -268,3 +271,55 @@ def test_a_full_disk_stops_the_run_cleanly_and_keeps_what_was_written(tmp_path):
         assert not list(out.glob("*.tmp"))
     finally:
         subprocess.run(["umount", "-l", str(mount)], capture_output=True, timeout=60)
+
+
+class _GoneEmulator:
+    """A PeerWatch whose emulator's token just went."""
+
+    def __init__(self) -> None:
+        self.gone = threading.Event()
+        self.gone.set()
+        self.appearances = 1
+
+
+class _NoMeasurements:
+    """A NewestFrame that receives nothing more."""
+
+    def __init__(self) -> None:
+        self.arrived = threading.Event()
+        self.newest = None
+
+    def clear(self) -> None:
+        self.arrived.clear()
+
+
+def _controller(tmp_path: Path, wait_peer: float) -> ControllerProcess:
+    return ControllerProcess(ControllerOptions(out=tmp_path, prefix="upfc-hil/end",
+                                               run_id="end", session=SessionOptions(),
+                                               wait_peer=wait_peer))
+
+
+@pytest.mark.parametrize("late_s", [0.1, 1.5])
+def test_a_stop_event_after_the_token_went_ends_the_controller(tmp_path, late_s, capsys):
+    """Zenoh may deliver the emulator's liveliness going before its stop event: the
+    controller then ends on the event (within the grace, or while it waits for a restart),
+    not after ``wait_peer`` (a CI run waited the whole 20 s for it)."""
+    controller = _controller(tmp_path, wait_peer=20.0)
+    timer = threading.Timer(late_s, controller.emulator_stopped.set)
+    timer.start()
+    started = time.monotonic()
+    try:
+        assert controller._emulator_came_back(_NoMeasurements(), _GoneEmulator()) is False
+    finally:
+        timer.cancel()
+    assert time.monotonic() - started < late_s + 1.0
+    waited = "waiting up to" in capsys.readouterr().out
+    assert waited == (late_s > STOP_EVENT_GRACE_S)
+
+
+def test_without_a_stop_event_the_controller_waits_for_a_restart(tmp_path, capsys):
+    controller = _controller(tmp_path, wait_peer=0.5)
+    started = time.monotonic()
+    assert controller._emulator_came_back(_NoMeasurements(), _GoneEmulator()) is False
+    assert time.monotonic() - started >= STOP_EVENT_GRACE_S + 0.5
+    assert "vanished without stopping; waiting up to 0.5 s" in capsys.readouterr().out

@@ -4,6 +4,7 @@ take (each defined once), and the rebuilding of a child process's argv from pars
 import argparse
 import dataclasses
 import json
+import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -46,9 +47,10 @@ def writable_dir(path: Path) -> Path:
     """``path``, made; a clear exit when it cannot be written (before any work starts)."""
     try:
         path.mkdir(parents=True, exist_ok=True)
-        probe = path / ".write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
+        # a probe of this process's own: the emulator and the controller of one run check
+        # the same folder at once, and one removed the other's (ENOENT, a failed CI run)
+        with tempfile.TemporaryFile(dir=path, prefix=".write-test-"):
+            pass
     except OSError as exc:
         raise SystemExit(
             f"upfc-hil: cannot write to output folder {path}: {exc.strerror}") from None

@@ -98,15 +98,10 @@ def _udp_ports(args: argparse.Namespace) -> tuple[list[str], list[str]]:
 
 
 def free_udp_ports(n: int) -> list[int]:
-    """``n`` distinct free loopback UDP ports (all held while picked)."""
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    try:
-        for sock in socks:
-            sock.bind(("127.0.0.1", 0))
-        return [sock.getsockname()[1] for sock in socks]
-    finally:
-        for sock in socks:
-            sock.close()
+    """``n`` distinct free loopback UDP ports."""
+    from tools.drivers.pair import free_ports
+
+    return free_ports(n, socket.SOCK_DGRAM)
 
 
 def run(args: argparse.Namespace) -> int:

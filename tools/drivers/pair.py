@@ -24,6 +24,7 @@ link but the controller's, and access control allows only the controller to put 
 
 import json
 import os
+import random
 import shutil
 import signal
 import socket
@@ -52,10 +53,50 @@ ROLES = ("emulator", "controller")
 RUN_SUMMARY = "run-summary.json"
 
 
+PORT_TRIES = 200
+PRIVILEGED_END = 1024
+
+
 def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
+    """A loopback TCP port free now (the child binds it a few seconds later)."""
+    return free_ports(1, socket.SOCK_STREAM)[0]
+
+
+def free_ports(n: int, kind: socket.SocketKind) -> list[int]:
+    """``n`` distinct loopback ports of ``kind`` free now (all held while picked), outside the
+    kernel's ephemeral range: a port that ``bind(0)`` handed out lies where every
+    ``connect()`` in the meantime takes its source port, and a PMU port was found taken
+    when the emulator came to bind it. Outside, only an explicit bind can take it."""
+    low, high = _ephemeral_range()
+    candidates = [port for port in range(PRIVILEGED_END, 65536) if not low <= port <= high]
+    held: list[socket.socket] = []
+    try:
+        for port in random.sample(candidates, min(PORT_TRIES, len(candidates))):
+            sock = socket.socket(socket.AF_INET, kind)
+            try:
+                sock.bind(("127.0.0.1", port))
+            except OSError:
+                sock.close()
+                continue
+            held.append(sock)
+            if len(held) == n:
+                return [s.getsockname()[1] for s in held]
+        while len(held) < n:  # a crowded host: the kernel's pick, as before
+            sock = socket.socket(socket.AF_INET, kind)
+            held.append(sock)
+            sock.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in held]
+    finally:
+        for sock in held:
+            sock.close()
+
+
+def _ephemeral_range() -> tuple[int, int]:
+    try:
+        low, high = Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()
+        return int(low), int(high)
+    except (OSError, ValueError):
+        return 32768, 60999  # Linux's default
 
 
 def child_commands(scenario: str, duration: float, out: Path, mode: str, run_id: str,
