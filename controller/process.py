@@ -378,8 +378,8 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         for a while (a stalled host), is carried on with as it was: resetting the
         identifier then made the SISO plant diverge under a CPU hog on each core."""
         o = self.options
-        # the stop event can trail the token's end (Zenoh sends liveliness declarations
-        # ahead of queued data): waiting for a restart without it cost the whole wait_peer
+        # the stop event and the token's end come on two subscribers, in no promised order:
+        # a CI run's controller saw the token go first and waited out the whole wait_peer
         if self.emulator_stopped.wait(STOP_EVENT_GRACE_S) or self.stop.is_set() or \
                 self._duration_over():
             return False
