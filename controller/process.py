@@ -379,9 +379,11 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         identifier then made the SISO plant diverge under a CPU hog on each core."""
         o = self.options
         # the stop event and the token's end come on two subscribers, in no promised order:
-        # a CI run's controller saw the token go first and waited out the whole wait_peer
-        if self.emulator_stopped.wait(STOP_EVENT_GRACE_S) or self.stop.is_set() or \
-                self._duration_over():
+        # a CI run's controller saw the token go first and waited out the whole wait_peer.
+        # Only a gone token is given the grace: a stalled emulator's next frame is answered
+        # at once
+        grace = STOP_EVENT_GRACE_S if emulator.gone.is_set() else 0.0
+        if self.emulator_stopped.wait(grace) or self.stop.is_set() or self._duration_over():
             return False
         how = "vanished" if emulator.gone.is_set() else f"was silent for {SILENCE_S:g} s"
         print(f"controller: the emulator {how} without stopping; waiting up to "

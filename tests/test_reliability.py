@@ -323,3 +323,15 @@ def test_without_a_stop_event_the_controller_waits_for_a_restart(tmp_path, capsy
     assert controller._emulator_came_back(_NoMeasurements(), _GoneEmulator()) is False
     assert time.monotonic() - started >= STOP_EVENT_GRACE_S + 0.5
     assert "vanished without stopping; waiting up to 0.5 s" in capsys.readouterr().out
+
+
+def test_a_silent_emulator_is_waited_for_without_the_grace(tmp_path, capsys):
+    """A stalled emulator (its token still there) is waited for at once: its next frame must
+    be answered before its watchdog trips."""
+    controller = _controller(tmp_path, wait_peer=0.05)
+    emulator = _GoneEmulator()
+    emulator.gone.clear()
+    started = time.monotonic()
+    assert controller._emulator_came_back(_NoMeasurements(), emulator) is False
+    assert time.monotonic() - started < STOP_EVENT_GRACE_S
+    assert "was silent" in capsys.readouterr().out
