@@ -56,10 +56,15 @@ EVENT_NAMES = {EVENT_START: "start", EVENT_STOP: "stop", EVENT_WATCHDOG_TRIP: "w
                EVENT_WATCHDOG_CLEAR: "watchdog clear", EVENT_SCENARIO: "scenario event",
                EVENT_OVERRUN_REANCHOR: "overrun re-anchor"}
 
-ADDON_VARIANTS = ("pi+st", "pi+st-fixed", "pi+st-spec")
-"""The two-area plant's add-on settings, a name both processes know: the self-tuning add-on,
-the fixed add-on of the first round, the paper's algorithm as docs/CONTROLLER-SPEC.md
-specifies it. To the plant all three are pi+st (PI plus the add-on input u)."""
+WITHOUT_ADDON = ("none", "pi", "pi-soft")
+"""The two-area plant's settings that take no add-on input: no UPFC control action, the PI
+controls with Table IV's gains, the PI controls with the project's earlier gains."""
+ADDON_VARIANTS = ("pi+st", "pi+st-frozen", "pi+st-fixed", "pi+st-spec")
+"""The two-area plant's add-on settings, a name both processes know: the self-tuning add-on
+(its law re-designed from the running estimate), the same add-on with its model frozen
+between commissionings (the ``pi+st`` of releases before Table IV's gains), the fixed add-on
+of the first round, the paper's algorithm as docs/CONTROLLER-SPEC.md specifies it. To the
+plant all four are pi+st (PI plus the add-on input u)."""
 
 CONTROL_STATUS = ("warmup", "active", "singular", "rejected", "waiting", "probing",
                   "in service", "frozen", "reidentifying")

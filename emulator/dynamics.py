@@ -113,7 +113,9 @@ class UpfcParams:
     present: bool
     series_on: bool
     """The series PI loops act (a 0/1 factor on their output and integrators)."""
-    shunt_on: bool
+    voltage_on: bool
+    """The shunt converter's |V7| loop acts (0: m_sh held at its operating point); its DC-link
+    loop always does (the capacitor must be fed)."""
     x_se: float
     x_sh: float
     k_se: float
@@ -245,10 +247,9 @@ def converter_settings(x: np.ndarray, p: Record, u: float, out: np.ndarray) -> N
     out[0] = _clip(m_pi + addon, p.m_se_min, p.m_se_max)
     out[1] = np.arctan2(v_q, v_d)
     out[4] = m_pi
-    shunt_on = p.shunt_on
-    m_sh = p.m_sh0 + shunt_on * (p.kp_v * (p.v_ref - x[base + U_VM]) + x[base + U_XV])
+    m_sh = p.m_sh0 + p.voltage_on * (p.kp_v * (p.v_ref - x[base + U_VM]) + x[base + U_XV])
     out[2] = _clip(m_sh, 0.0, p.m_sh_max)
-    out[3] = p.delta_sh0 - shunt_on * (p.kp_dc * (p.v_dc_ref - v_dc) + x[base + U_XDC])
+    out[3] = p.delta_sh0 - (p.kp_dc * (p.v_dc_ref - v_dc) + x[base + U_XDC])
 
 
 @njit(cache=True, nogil=True)
@@ -414,8 +415,8 @@ def evaluate(x: np.ndarray, params: np.ndarray, Zc: np.ndarray, tie: np.ndarray,
                 setting[4] <= p.m_se_min and not growing):
             dx[base + U_XP] = 0.0
             dx[base + U_XQ] = 0.0
-        dx[base + U_XV] = p.shunt_on * p.ki_v * (p.v_ref - x[base + U_VM])
-        dx[base + U_XDC] = p.shunt_on * p.ki_dc * (p.v_dc_ref - v_dc)
+        dx[base + U_XV] = p.voltage_on * p.ki_v * (p.v_ref - x[base + U_VM])
+        dx[base + U_XDC] = p.ki_dc * (p.v_dc_ref - v_dc)
     else:
         for i in range(N_UPFC):
             dx[base + i] = 0.0

@@ -8,12 +8,12 @@ arrays.
 """
 
 import copy
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
 from bridge.records import make_record, make_records
-from bridge.wire import ADDON_VARIANTS
+from bridge.wire import ADDON_VARIANTS, WITHOUT_ADDON
 from emulator import dynamics as dyn
 from emulator.ambient import Ambient, AmbientSource, perturbed_network
 from emulator.faults import fault_admittance, zero_sequence_impedance
@@ -34,9 +34,12 @@ PAPER_INERTIA_S = {"G1": 6.5, "G2": 6.5, "G3": 6.15, "G4": 6.15}
 LOAD_MODELS = ("impedance", "current-p")
 """impedance: constant impedance (the paper); current-p: the textbook's constant-current P
 with constant-impedance Q."""
-SETTINGS = ("none", "pi", "pi+st")
-"""none: series converter held at its initial injection; pi: the Fig. 2 PI controls;
-pi+st: PI plus an add-on (composed by the driver, which feeds u)."""
+SETTINGS = (*WITHOUT_ADDON, "pi+st")
+"""none: no UPFC control action (the series converter held at its initial injection, the
+shunt converter's m_sh at its operating point; only its DC-link loop runs, which the
+capacitor needs); pi: the Fig. 2 PI controls with Table IV's gains; pi-soft: the same loops
+with this project's earlier gains (``SOFT_GAINS``); pi+st: ``pi`` plus an add-on (composed
+by the driver, which feeds u)."""
 
 
 def plant_setting(setting: str) -> str:
@@ -84,20 +87,33 @@ class MachineModel:
     xl: float = 0.2
 
 
+TABLE_IV_GAINS = {"kp_p": 0.05, "ki_p": 1.0 / 0.32, "kp_q": 0.08, "ki_q": 1.0 / 0.44,
+                  "kp_v": 10.0, "ki_v": 1.0 / 0.01, "kp_dc": 0.2, "ki_dc": 1.0 / 0.1}
+"""The paper's Table IV PI parameters (tuned for operating condition I), read as PSCAD's PI
+block (Kp + 1/(s Ti): EMTDC's PI3 adds Kp x to the integral of x over Ti) with every
+quantity per unit on the UPFC's own 100 MVA (this model's base), 230 kV and 42.4 kV DC,
+angles in radians: series d loop (Q error -> in-phase v_d) Kp 0.08, Ti 0.44 s; series q loop
+(P error -> quadrature v_q) Kp 0.05, Ti 0.32 s; shunt AC bus (|V7| error -> m_sh) Kp 10,
+Ti 0.01 s; shunt DC link (v_dc error -> delta_sh) Kp 0.2, Ti 0.1 s. docs/ARCHITECTURE.md
+("PI controls") has the mapping and what these gains do to this model, measured."""
+SOFT_GAINS = {"kp_p": 0.01, "ki_p": 1.0, "kp_q": 0.01, "ki_q": 2.0, "kp_v": 0.0, "ki_v": 0.2,
+              "kp_dc": 0.05, "ki_dc": 1.0}
+"""The gains this project chose before it read Table IV (the ``pi-soft`` setting): stable and
+5.4-7.1 % inter-area damping over conditions I-IV, most of it through the DC link (a slow
+DC loop lets v_dc swing with the series converter's power, and v_dc scales the shunt
+converter's voltage: a reactive modulation at bus 7)."""
+
+
 @dataclass(frozen=True)
 class UpfcModel:
-    """UPFC constants (pu on 100 MVA, v_dc on its 42.4 kV base) and PI gains.
+    """UPFC constants (pu on 100 MVA, v_dc on its 42.4 kV base) and PI gains (default: the
+    paper's Table IV, ``TABLE_IV_GAINS``).
 
     Table IV: both coupling transformers 100 MVA with 0.1 pu leakage; DC link 10 mF at
     42.4 kV, so H_dc = C V_dc^2 / (2 S_base) = 0.090 s. The operating point injects ``v_q0`` in
     quadrature with V7 (a leading series voltage that raises the transfer) at the paper's
     steady-state m_se = 0.475, which fixes k_se = v_q0 / 0.475: m_se = 1 is a 0.105 pu
-    injection. k_sh = 2 puts the shunt converter near m_sh = 0.48. The gains are this
-    project's (the paper does not print its Table IV gains), chosen by modal analysis to be
-    stable and deliberately not optimal: inter-area damping 5.4-7.1 % over the four
-    conditions with ``pi`` (the paper's PI: 5.7-9.9 %). The bus-7 voltage loop is integral
-    only and slow: a proportional term, or ki_v = 10, drove the inter-area mode unstable
-    (-4 % damping at condition I with ki_v = 1, measured).
+    injection. k_sh = 2 puts the shunt converter near m_sh = 0.48.
     """
 
     x_se: float = 0.1
@@ -109,14 +125,14 @@ class UpfcModel:
     v_dc_kv: float = 42.4
     g_loss: float = 0.001
     t_meas: float = 0.01
-    kp_p: float = 0.01
-    ki_p: float = 1.0
-    kp_q: float = 0.01
-    ki_q: float = 2.0
-    kp_v: float = 0.0
-    ki_v: float = 0.2
-    kp_dc: float = 0.05
-    ki_dc: float = 1.0
+    kp_p: float = TABLE_IV_GAINS["kp_p"]
+    ki_p: float = TABLE_IV_GAINS["ki_p"]
+    kp_q: float = TABLE_IV_GAINS["kp_q"]
+    ki_q: float = TABLE_IV_GAINS["ki_q"]
+    kp_v: float = TABLE_IV_GAINS["kp_v"]
+    ki_v: float = TABLE_IV_GAINS["ki_v"]
+    kp_dc: float = TABLE_IV_GAINS["kp_dc"]
+    ki_dc: float = TABLE_IV_GAINS["ki_dc"]
     m_se_max: float = 1.0
     m_sh_max: float = 1.0
     u_limit: float = 0.55
@@ -252,6 +268,8 @@ class TwoAreaPlant:
         self.dt = dt
         self.machine = MachineModel() if machine is None else machine
         self.upfc = UpfcModel() if upfc is None else upfc
+        if setting == "pi-soft":
+            self.upfc = replace(self.upfc, **SOFT_GAINS)
         self.inertia_s = PAPER_INERTIA_S if inertia_s is None else inertia_s
         self.has_upfc = condition is not None
         if condition is not None:
@@ -390,7 +408,8 @@ class TwoAreaPlant:
         i_shunt = np.conj(p_shunt / v7)  # from bus 7 into the shunt converter
         rho_sh = (v7 - 1j * u.x_sh * i_shunt) / (v7 / abs(v7))
         params = dyn.UpfcParams(
-            **hardware, present=True, series_on=self.setting != "none", shunt_on=True,
+            **hardware, present=True, series_on=self.setting != "none",
+            voltage_on=self.setting != "none",
             g_loss=u.g_loss, p_ref=s_line.real, q_ref=s_line.imag, v_ref=abs(v7), v_dc_ref=1.0,
             kp_p=u.kp_p, ki_p=u.ki_p, kp_q=u.kp_q, ki_q=u.ki_q, kp_v=u.kp_v, ki_v=u.ki_v,
             kp_dc=u.kp_dc, ki_dc=u.ki_dc, v_d0=0.0, v_q0=u.v_q0, m_sh0=abs(rho_sh) / u.k_sh,
@@ -633,9 +652,11 @@ class TwoAreaPlant:
                      self._cwork.copy(), self.v_bus.copy(), np.zeros(5), alg)
         return alg
 
-    def f(self, x: np.ndarray, u: float = 0.0) -> np.ndarray:
-        """The state derivative at (x, u), for linearisation and checks."""
+    def f(self, x: np.ndarray, u: float = 0.0, in_force: bool = False) -> np.ndarray:
+        """The state derivative at (x, u), for linearisation and checks: on the intact
+        network, or (``in_force``) on the topology in force (a line out for good)."""
         dx = np.zeros_like(x)
-        dyn.evaluate(x, self.params, self.Zc, self.tie_params, u, dx, self._cwork.copy(),
-                     self.v_bus.copy(), np.zeros(5), np.zeros(dyn.N_ALG))
+        Zc, tie = self._topology_now if in_force else (self.Zc, self.tie_params)
+        dyn.evaluate(x, self.params, Zc, tie, u, dx, self._cwork.copy(), self.v_bus.copy(),
+                     np.zeros(5), np.zeros(dyn.N_ALG))
         return dx

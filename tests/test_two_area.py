@@ -47,26 +47,40 @@ def test_textbook_modes():
 @pytest.fixture(scope="module")
 def table_i_runs():
     return {(name, setting): simulate(builtin(name), setting, duration=20.0).summary
-            for name in TABLE_I for setting in ("none", "pi", "pi+st")}
+            for name in TABLE_I for setting in ("none", "pi", "pi-soft", "pi+st")}
 
 
 @pytest.mark.parametrize("name", TABLE_I)
 def test_every_table_i_run_completes(table_i_runs, name):
-    for setting in ("none", "pi", "pi+st"):
+    for setting in ("none", "pi", "pi-soft", "pi+st"):
         summary = table_i_runs[(name, setting)]
         assert summary["completed"], (name, setting)
         assert summary["steps"] == 20_000
 
 
 @pytest.mark.parametrize("name", TABLE_I)
-def test_pi_returns_to_a_steady_operating_point(table_i_runs, name):
-    s = table_i_runs[(name, "pi")]
+def test_pi_soft_returns_to_a_steady_operating_point(table_i_runs, name):
+    s = table_i_runs[(name, "pi-soft")]
     windows = s["p78_swing_by_5s_window_mw"]  # peak-to-peak P78 in 1.5-6.5 s, 6.5-11.5 s, ...
     assert len(windows) == 3
     assert windows[0] > windows[1] > windows[2]
     assert windows[2] <= 0.25 * windows[0]
     assert abs(s["p78_final_mw"] - s["p78_initial_mw"]) < 2.0
     assert s["max_speed_deviation"] < 0.01
+
+
+@pytest.mark.parametrize("name", TABLE_I)
+def test_table_iv_pi_decays_except_at_condition_i_where_it_is_unstable(table_i_runs, name):
+    """Table IV's gains leave the inter-area mode at -1.2 % at condition I (its linearisation,
+    docs/ARCHITECTURE.md): there the swing grows after the first window; elsewhere it decays
+    (3-5 %, slower than pi-soft's), and every run stays in synchronism."""
+    s = table_i_runs[(name, "pi")]
+    windows = s["p78_swing_by_5s_window_mw"]
+    if name.startswith("I-"):
+        assert windows[2] > windows[1]
+    else:
+        assert windows[0] > windows[1] > windows[2]
+    assert s["completed"] and s["max_speed_deviation"] < 0.01
 
 
 def test_add_on_stays_within_its_limits(table_i_runs):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from bridge.security import add_security_arguments
 from bridge.session import DEFAULT_PORT, SessionOptions, add_session_arguments
-from bridge.wire import ADDON_VARIANTS, SAMPLE_TIME_S
+from bridge.wire import ADDON_VARIANTS, SAMPLE_TIME_S, WITHOUT_ADDON
 
 
 def positive_float(text: str) -> float:
@@ -153,10 +153,10 @@ def setting_and_law(controller: str, law: str | None) -> tuple[str, str | None]:
 
 def controller_setting(text: str) -> str:
     """An argparse type: none, pi, an add-on variant, or pi+LAW."""
-    if text in ("none", "pi", *ADDON_VARIANTS) or (text.startswith("pi+") and len(text) > 3):
+    if text in (*WITHOUT_ADDON, *ADDON_VARIANTS) or (text.startswith("pi+") and len(text) > 3):
         return text
     raise argparse.ArgumentTypeError(
-        f"{text!r}: use none, pi, {', '.join(ADDON_VARIANTS)} or pi+LAW")
+        f"{text!r}: use {', '.join(WITHOUT_ADDON)}, {', '.join(ADDON_VARIANTS)} or pi+LAW")
 
 
 def add_ambient_arguments(command: argparse.ArgumentParser) -> None:

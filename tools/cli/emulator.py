@@ -30,7 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="controller periods without a valid control before the "
                              "add-on input returns to 0")
     parser.add_argument("--controller", type=controller_setting, default="pi+st",
-                        metavar="none|pi|pi+st|pi+st-fixed|pi+st-spec|pi+pod|pi+LAW",
+                        metavar="none|pi|pi-soft|pi+st|pi+st-frozen|pi+st-fixed|pi+st-spec|"
+                                "pi+pod|pi+LAW",
                         help="UPFC control setting of the plant (the add-on comes over "
                              "the wire; every pi+ setting is PI plus the add-on input)")
     add_ambient_arguments(parser)

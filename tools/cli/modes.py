@@ -3,6 +3,7 @@
 import argparse
 import json
 
+from bridge.wire import WITHOUT_ADDON
 from tools.cli.arguments import add_plant_model_arguments
 
 HELP = "electromechanical modes of the linearised plant"
@@ -10,7 +11,8 @@ HELP = "electromechanical modes of the linearised plant"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("condition", help="textbook, I, II, III or IV")
-    parser.add_argument("--controller", choices=("none", "pi"), default="pi")
+    parser.add_argument("--controller", choices=WITHOUT_ADDON, default="pi",
+                        help="none, pi (Table IV's gains) or pi-soft (the earlier gains)")
     parser.add_argument("--json", action="store_true", help="print the modes as JSON")
     add_plant_model_arguments(parser)
 

@@ -8,7 +8,7 @@ import socket
 from pathlib import Path
 
 from bridge.security import add_security_arguments
-from bridge.wire import ADDON_VARIANTS
+from bridge.wire import ADDON_VARIANTS, WITHOUT_ADDON
 from tools.cli import controller as controller_command
 from tools.cli import emulator as emulator_command
 from tools.cli.arguments import (
@@ -37,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime")
     add_realtime_arguments(parser, per_process=False)
     parser.add_argument("--controller", type=controller_setting, default="pi+st",
-                        metavar="pi+st|pi+st-fixed|pi+st-spec|pi+LAW|pi",
+                        metavar="pi+st|pi+st-frozen|pi+st-fixed|pi+st-spec|pi+LAW|pi",
                         help="the add-on the controller runs (pi+st: the self-tuning one; "
                              "pi+LAW or pi with --law: a plug-in law)")
     add_addon_arguments(parser)
@@ -72,9 +72,9 @@ def child_flags(args: argparse.Namespace, viewer: str | None) -> tuple[list[str]
     if viewer:
         both += ["--viewer", viewer]
     setting, law = setting_and_law(args.controller, args.law)
-    if setting in ("none", "pi") and law is None and args.law_file is None:
+    if setting in WITHOUT_ADDON and law is None and args.law_file is None:
         raise ValueError(f"--controller {setting}: the controller process needs an add-on "
-                         f"(pi+st, pi+st-fixed, pi+st-spec) or a law (pi+LAW, --law)")
+                         f"({', '.join(ADDON_VARIANTS)}) or a law (pi+LAW, --law)")
     # a law is the add-on of pi: the plant takes its input as it takes pi+st's
     plant = setting if setting in ADDON_VARIANTS else "pi+st"
     addon = ["--addon", setting] if setting in ADDON_VARIANTS else \

@@ -25,10 +25,15 @@ _SHOWN = ("completed", "p78_initial_mw", "p78_final_mw", "p78_swing_first_5s_mw"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="I-A ... IV-G, textbook, or a scenario .json file")
     parser.add_argument("--controller", type=controller_setting, default="pi",
-                        metavar="none|pi|pi+st|pi+st-fixed|pi+st-spec|pi+LAW",
-                        help="pi+st: the self-tuning add-on; pi+st-fixed: the first round's "
-                             "add-on; pi+st-spec: the paper's as docs/CONTROLLER-SPEC.md "
-                             "specifies it; pi+LAW: pi with --law LAW")
+                        metavar="none|pi|pi-soft|pi+st|pi+st-frozen|pi+st-fixed|pi+st-spec|"
+                                "pi+LAW",
+                        help="pi: the PI controls with Table IV's gains; pi-soft: with the "
+                             "earlier gains; pi+st: the self-tuning add-on (its law "
+                             "re-designed every sample); pi+st-frozen: the same add-on, its "
+                             "model frozen between commissionings (the earlier pi+st); "
+                             "pi+st-fixed: the first round's add-on; pi+st-spec: the paper's "
+                             "as docs/CONTROLLER-SPEC.md specifies it; pi+LAW: pi with "
+                             "--law LAW")
     parser.add_argument("--duration", type=positive_float,
                         help="seconds (default: the scenario's, 20)")
     parser.add_argument("--dt", type=positive_float, default=1e-3, help="step (0.001 s)")

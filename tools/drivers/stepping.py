@@ -8,14 +8,14 @@ import math
 
 import numpy as np
 
-from bridge.wire import ADDON_VARIANTS, LAYOUT_TWO_AREA, SAMPLE_TIME_S
+from bridge.wire import ADDON_VARIANTS, LAYOUT_TWO_AREA, SAMPLE_TIME_S, WITHOUT_ADDON
 from controller.addon import SelfTuningAddon
 from controller.laws import GuardedLaw, guarded
 from controller.profiles import make_addon, warm_model
 from controller.self_tuning import SelfTuningController
 from emulator.two_area import TwoAreaPlant
 
-STUDY_SETTINGS = ("none", "pi", *ADDON_VARIANTS, "pi+st-warm", "pi+pod")
+STUDY_SETTINGS = (*WITHOUT_ADDON, *ADDON_VARIANTS, "pi+st-warm", "pi+pod")
 """A study's settings: the plant's PI controls without (none) or with (pi) their add-on
 input, an add-on variant (pi+st from no model: it probes, then damps), pi+st started warm
 from the model it commissioned itself at condition II (Table II's pi+st column), or a law as
@@ -78,7 +78,7 @@ def study_addon(setting: str, overrides: dict | None = None, warm: dict | None =
     if setting not in STUDY_SETTINGS and not is_law_setting(setting):
         raise ValueError(f"setting must be one of {STUDY_SETTINGS} or pi+LAW, got "
                          f"{setting!r}")
-    if setting in ("none", "pi"):
+    if setting in WITHOUT_ADDON:
         return None
     if is_law_setting(setting):
         return guarded(setting[3:])
