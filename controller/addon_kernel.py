@@ -12,15 +12,16 @@ import numpy as np
 from numba import njit
 
 from bridge.wire import CONTROL_STATUS
-from controller.identifier import BETA_CAPPED, UPDATE_RESET, crls_update
+from controller.identifier import BETA_CAPPED, UPDATE_CONSTRAINED, UPDATE_RESET, crls_pem_update
 from controller.mode_model import (
     design_mode_law,
     dominant_mode,
     mode_polynomials,
+    polish_mode,
     to_control_rate,
 )
 from controller.pole_shift import TIE_MAX, choose_alpha
-from controller.self_tuning import ERR_MS_WEIGHT
+from controller.polynomial import roots_inside
 
 # states: the control frame's status codes (bridge.wire.CONTROL_STATUS)
 REJECTED, WAITING, PROBING, ACTIVE, FROZEN, REIDENTIFYING = (
@@ -49,7 +50,6 @@ SCALARS = np.dtype([
     ("updates", np.int64),          # identifier updates
     ("covariance_resets", np.int64),
     ("f_z1", np.float64), ("f_z2", np.float64),  # prefilter states
-    ("u_block", np.float64),        # applied input summed over the present 100 ms
     ("probe", np.float64),          # the probe value held
     ("u", np.float64),              # the output last returned
     ("alpha", np.float64),
@@ -63,6 +63,7 @@ SCALARS = np.dtype([
     ("v_num_s", np.float64), ("v_num_i", np.float64), ("v_den", np.float64),
     ("v_base", np.float64),         # the identifier's validity when its model went in
     ("mode_p", np.complex128), ("mode_r", np.complex128),  # service mode at 20 ms
+    ("mode_p_lag", np.complex128),  # the same pole at the identifier's 100 ms lags
     ("cond", np.float64),
     ("x_held", np.float64),         # the last input sample the law accepted
     ("x_last", np.float64),         # the last input sample
@@ -70,6 +71,11 @@ SCALARS = np.dtype([
     ("jump_ms", np.float64),        # running mean square of accepted sample-to-sample steps
     ("jump_run", np.int64),         # samples held in the present jump
     ("jumps", np.int64),            # jumps held (a fault's application or clearing)
+    ("constrained", np.int64),      # identifier updates the CRLS constraint cut (beta < 1)
+    ("max_step", np.float64),       # the largest parameter step of one update (its norm)
+    ("redesigns", np.int64),        # laws re-designed from the running estimate
+    ("held", np.int64),             # re-designs refused (no usable mode): the last law kept
+    ("c_stable", np.int64),         # the noise model C has its roots inside the circle
 ])
 
 
@@ -92,6 +98,10 @@ PARAMS = np.dtype([
     ("reidentify_p", np.float64), ("accept_validity", np.float64), ("min_damping", np.float64),
     ("cond_max", np.float64), ("jump_ratio", np.float64), ("jump_floor", np.float64),
     ("jump_max", np.int64), ("jump_weight", np.float64),
+    ("noise_order", np.int64), ("pem", np.bool_), ("interleave", np.bool_),
+    ("constrain", np.bool_), ("beta0", np.float64), ("constrain_after", np.int64),
+    ("follow", np.bool_), ("arm_updates", np.int64), ("err_weight", np.float64),
+    ("c_radius", np.float64), ("settle_holds", np.bool_),
 ])
 
 
@@ -99,13 +109,20 @@ class AddonState(NamedTuple):
     """Every array the kernel reads and writes, allocated once."""
 
     sc: np.ndarray          # one SCALARS record
-    theta: np.ndarray       # identifier estimate [a1..an, b1..bn] (100 ms)
+    theta: np.ndarray       # identifier estimate [a1..an, b1..bn, c1..cm] (100 ms lags)
     P: np.ndarray           # its covariance
     theta_s: np.ndarray     # the model in service
     phi: np.ndarray         # regressor
+    psi: np.ndarray         # gain regressor: phi filtered by 1 / C (phi itself for ARX)
     rls_work: np.ndarray
-    yd: np.ndarray          # conditioned y at 100 ms, newest first
-    ud: np.ndarray          # mean applied input over each 100 ms, newest first
+    yh: np.ndarray          # ring of the conditioned y at 20 ms (index: sample % length)
+    uh: np.ndarray          # ring of the applied input averaged over the 100 ms to each sample
+    eh: np.ndarray          # ring of the a-posteriori residuals (the ARMAX noise regressors)
+    psih: np.ndarray        # ring of the gain regressors (rows)
+    ublk: np.ndarray        # the last ``decimation`` applied inputs (ring)
+    cwork: np.ndarray       # C's stability test scratch
+    yd: np.ndarray          # conditioned y at 100 ms lags, newest first (gathered)
+    ud: np.ndarray          # mean applied input over each 100 ms, newest first (gathered)
     pred: np.ndarray        # k-step prediction scratch
     roots: np.ndarray       # complex poles scratch
     a_mode: np.ndarray      # the law's model: the mode seen through the output filter
@@ -124,6 +141,8 @@ class AddonState(NamedTuple):
     ds: np.ndarray
 
 
+COLD, WARM, POLISH = range(3)
+"""How ``_put_in_service`` finds the dominant mode."""
 PRBS_SEED = 0xB5AD
 WARM_P = 1.0
 """The identifier's covariance when it starts from a loaded model (p0 would forget it)."""
@@ -164,12 +183,13 @@ def _kstep_error(theta: np.ndarray, n: int, k: int, yd: np.ndarray, ud: np.ndarr
 
 
 @njit(cache=True, nogil=True)
-def _mode_of(theta: np.ndarray, n: int, par, roots: np.ndarray
+def _mode_of(theta: np.ndarray, n: int, par, roots: np.ndarray, warm: bool = False
              ) -> tuple[bool, complex, complex]:
     """The dominant mode of ``theta`` at the identifier's rate, if acceptable: in the band,
-    damped at least ``min_damping``, a residue that is not zero."""
-    found, p, r = dominant_mode(theta[:n], theta[n:], par.ts * par.decimation,
-                                par.band_lo_hz, par.band_hi_hz, roots)
+    damped at least ``min_damping``, a residue that is not zero (``warm``: the root finding
+    starts from the poles ``roots`` holds)."""
+    found, p, r = dominant_mode(theta[:n], theta[n:2 * n], par.ts * par.decimation,
+                                par.band_lo_hz, par.band_hi_hz, roots, warm)
     if not found or abs(r) == 0.0:
         return False, p, r
     s = np.log(p)
@@ -179,11 +199,21 @@ def _mode_of(theta: np.ndarray, n: int, par, roots: np.ndarray
 
 
 @njit(cache=True, nogil=True)
-def _put_in_service(par, st: AddonState, source: np.ndarray) -> bool:
+def _put_in_service(par, st: AddonState, source: np.ndarray, search: int = COLD) -> bool:
     """Design the law from the model ``source`` (the identifier's or a loaded one); False
-    (nothing changed) when it has no acceptable mode or the design is singular."""
-    n = st.theta.shape[0] // 2
-    ok, p, r = _mode_of(source, n, par, st.roots)
+    (nothing changed) when it has no acceptable mode or the design is singular. ``search``:
+    every root from scratch (COLD), from the last design's roots (WARM), or only the last
+    design's pole polished by Newton's iteration (POLISH: the running estimate between its
+    100 ms looks at every root, which keep the choice of the dominant pair current)."""
+    n = (st.theta.shape[0] - par.noise_order) // 2
+    sc = st.sc[0]
+    ok = False
+    if search == POLISH and sc.has_service == 1:
+        ok, p, r = polish_mode(source[:n], source[n:2 * n], par.ts * par.decimation,
+                               par.band_lo_hz, par.band_hi_hz, sc.mode_p_lag)
+        ok = ok and abs(r) > 0.0 and -np.log(p).real / abs(np.log(p)) >= par.min_damping
+    if not ok:
+        ok, p, r = _mode_of(source, n, par, st.roots, search != COLD)
     if not ok:
         return False
     p20, r20 = to_control_rate(p, r, par.decimation)
@@ -191,9 +221,9 @@ def _put_in_service(par, st: AddonState, source: np.ndarray) -> bool:
     cond = design_mode_law(st.a_mode, st.b_mode, st.mwork, st.p1, st.p2)
     if not (cond <= par.cond_max):
         return False
-    sc = st.sc[0]
     for i in range(source.shape[0]):
         st.theta_s[i] = source[i]
+    sc.mode_p_lag = p
     sc.mode_p = p20
     sc.mode_r = r20
     sc.cond = cond
@@ -302,51 +332,127 @@ def _effort(par, sc, u_law: float) -> None:
 
 
 @njit(cache=True, nogil=True)
-def _identify(par, st: AddonState, yf: float) -> None:
-    """One 100 ms identifier update: guard, RLS step, validity scores, state machine."""
+def _back(head: int, lag: int, size: int) -> int:
+    """The ring index ``lag`` samples before the one at ``head`` (lag < size; no division:
+    a modulo per lookup was a tenth of the step)."""
+    i = head - lag
+    return i + size if i < 0 else i
+
+
+@njit(cache=True, nogil=True)
+def _gather(par, st: AddonState) -> None:
+    """yd[i], ud[i]: the conditioned y and the 100 ms mean input i identifier lags back."""
+    size = st.yh.shape[0]
+    head = st.sc[0].t % size
+    for i in range(st.yd.shape[0]):
+        k = _back(head, par.decimation * i, size)
+        st.yd[i] = st.yh[k]
+        st.ud[i] = st.uh[k]
+
+
+@njit(cache=True, nogil=True)
+def _regressors(par, st: AddonState) -> None:
+    """phi = [-y(t-1..t-n), u(t..t-n+1), e(t-1..t-m)] at 100 ms lags; psi = phi filtered by
+    1 / C (the recursive prediction-error gradient) when the noise model is used and stable."""
     sc = st.sc[0]
-    n = st.theta.shape[0] // 2
-    _push(st.yd, yf)
-    _push(st.ud, sc.u_block / par.decimation)
-    sc.u_block = 0.0
-    if sc.t < par.decimation * (n + par.predict_updates + 1):
-        return  # histories still filling
+    n = st.yd.shape[0] - par.predict_updates - 1
+    m = par.noise_order
+    size = st.eh.shape[0]
+    head = sc.t % size
     for i in range(n):
         st.phi[i] = -st.yd[1 + i]
         st.phi[n + i] = st.ud[i]
+    for j in range(m):
+        st.phi[2 * n + j] = st.eh[_back(head, par.decimation * (j + 1), size)]
+    for i in range(st.phi.shape[0]):
+        st.psi[i] = st.phi[i]
+    if par.pem and m > 0 and sc.c_stable == 1:
+        for j in range(m):
+            row = _back(head, par.decimation * (j + 1), size)
+            c = st.theta[2 * n + j]
+            for i in range(st.psi.shape[0]):
+                st.psi[i] -= c * st.psih[row, i]
+
+
+@njit(cache=True, nogil=True)
+def _identify(par, st: AddonState, yf: float) -> bool:
+    """One identifier update: guard, C(RLS) step of the ARMAX model, validity scores, state
+    machine; True when the estimate moved (not held by the guard, not still filling)."""
+    sc = st.sc[0]
+    n = st.theta_s.shape[0] - par.noise_order
+    n //= 2
+    if sc.t < par.decimation * (n + par.predict_updates + 1):
+        return False  # histories still filling
+    _gather(par, st)
+    _regressors(par, st)
+    t = sc.t
+    L = st.psih.shape[0]
     eps = yf
-    for i in range(2 * n):
+    for i in range(st.theta.shape[0]):
         eps -= st.theta[i] * st.phi[i]
     e2 = eps * eps
     # armed with a model in service, and 10 s into a commissioning (once the error's running
     # mean means something)
-    armed = sc.has_service == 1 or sc.updates >= 100
+    armed = sc.has_service == 1 or sc.updates >= par.arm_updates
     if armed and e2 > max(par.freeze_ratio ** 2 * sc.err_ms, par.freeze_floor ** 2):
         sc.freeze_left = par.freeze_hold
         if e2 > par.settle_ratio ** 2 * sc.err_ms:
             # a disturbance, not a burst of load noise: the plant may come out of it changed
             # (a line out), so the identifier may learn again once it is over
             if sc.settle_left == 0:
-                for i in range(2 * n):
+                for i in range(st.theta.shape[0]):
                     st.P[i, i] += par.reidentify_p
             sc.settle_left = par.settle
-    sc.err_ms += ERR_MS_WEIGHT * (e2 - sc.err_ms)
-    if sc.freeze_left > 0:
-        sc.freeze_left -= 1
+    sc.err_ms += par.err_weight * (e2 - sc.err_ms)
+    ringdown = par.settle_holds and sc.settle_left > 0
+    if ringdown:
+        sc.settle_left -= 1
+    if sc.freeze_left > 0 or ringdown:
+        sc.freeze_left = max(sc.freeze_left - 1, 0)
         sc.frozen_updates += 1
+        # a held sample is no residual of the model: it enters the noise regressors as 0
+        st.eh[t % L] = 0.0
+        for i in range(st.psi.shape[0]):
+            st.psih[t % L, i] = 0.0
         if sc.state == ACTIVE:
             sc.state = FROZEN
-        return
+        return False
     if sc.state == FROZEN:
         sc.state = ACTIVE
-    _, _, outcome = crls_update(st.theta, st.P, st.phi, yf, par.forgetting, False, 0.5,
-                                BETA_CAPPED, 1e-12, par.p0, par.trace_max, st.rls_work)
+    work = st.rls_work
+    old = work[3 * st.theta.shape[0]:]
+    for i in range(st.theta.shape[0]):
+        old[i] = st.theta[i]
+    _, _, outcome = crls_pem_update(
+        st.theta, st.P, st.phi, st.psi, yf, par.forgetting,
+        par.constrain and sc.updates >= par.constrain_after, par.beta0, BETA_CAPPED, 1e-12,
+        par.p0, par.trace_max, work)
     sc.covariance_resets += outcome == UPDATE_RESET
+    sc.constrained += outcome == UPDATE_CONSTRAINED
+    step = 0.0
+    post = yf
+    for i in range(st.theta.shape[0]):
+        step += (st.theta[i] - old[i]) ** 2
+        post -= st.theta[i] * st.phi[i]
+    sc.max_step = max(sc.max_step, math.sqrt(step))
+    st.eh[t % L] = post
+    for i in range(st.psi.shape[0]):
+        st.psih[t % L, i] = st.psi[i]
     sc.updates += 1
+    m = par.noise_order
+    # the slow figures every 100 ms, each on its own sample (interleaved: the law's every
+    # root on the first, the noise model's stability on the second, the validity scores on
+    # the third), so that no sample does them all
+    phase = t % par.decimation
+    if par.pem and m > 0 and (not par.interleave or phase == min(1, par.decimation - 1)):
+        # the gradient filter 1 / C is used only while C is stable (with a margin)
+        sc.c_stable = 1 if roots_inside(st.theta[2 * n:], m, par.c_radius, st.cwork) else 0
     if sc.settle_left > 0:
         # the scores judge the model on the operating point, not on the disturbance
         sc.settle_left -= 1
-        return
+        return True
+    if par.interleave and phase != min(2, par.decimation - 1):
+        return True
     # validity: k-step prediction errors relative to the signal's power
     w = par.validity_weight
     k = par.predict_updates
@@ -361,7 +467,7 @@ def _identify(par, st: AddonState, yf: float) -> None:
     if sc.state == WAITING and sc.t >= par.commission_n and v_i <= par.accept_validity:
         if _put_in_service(par, st, st.theta):
             _commissioned(sc, v_i)
-    elif sc.state == ACTIVE:
+    elif sc.state == ACTIVE and not par.follow:
         sc.scored += 1
         # the plant has changed when the identifier, tracking it, predicts better than the
         # model in service (a damped closed loop alone makes both worse alike) and has moved
@@ -380,11 +486,12 @@ def _identify(par, st: AddonState, yf: float) -> None:
             sc.degraded = 0
             sc.mode_moved = 0
             sc.reidentifications += 1
-            for i in range(2 * n):
+            for i in range(st.theta.shape[0]):
                 st.P[i, i] += par.reidentify_p
             if par.probe:
                 sc.state = REIDENTIFYING
                 sc.phase_left = par.commission_n
+    return True
 
 
 @njit(cache=True, nogil=True)
@@ -432,10 +539,26 @@ def addon_step(params: np.ndarray, st: AddonState, y: float, y_ref: float, u_app
     yf = par.f_b0 * x + sc.f_z1
     sc.f_z1 = par.f_b1 * x - par.f_a1 * yf + sc.f_z2
     sc.f_z2 = par.f_b2 * x - par.f_a2 * yf
-    sc.u_block += u_applied if has_applied else sc.u
     sc.t += 1
-    if sc.t % par.decimation == 0:
-        _identify(par, st, yf)
+    t = sc.t
+    st.ublk[t % par.decimation] = u_applied if has_applied else sc.u
+    block = 0.0
+    for j in range(par.decimation - 1, -1, -1):  # oldest first
+        block += st.ublk[(t - j) % par.decimation]
+    st.yh[t % st.yh.shape[0]] = yf
+    st.uh[t % st.uh.shape[0]] = block / par.decimation
+    if par.interleave or t % par.decimation == 0:
+        moved = _identify(par, st, yf)
+        # the law follows the running estimate: re-designed on every update the estimate
+        # makes in service, except while a disturbance's ringdown rules the data (the
+        # settle time), when the law keeps the model it had
+        if (moved and par.follow and sc.state == ACTIVE and sc.has_service == 1
+                and sc.settle_left == 0):
+            if _put_in_service(par, st, st.theta, WARM if t % par.decimation == 0
+                               else POLISH):
+                sc.redesigns += 1
+            else:
+                sc.held += 1
     # probing: count down (not while the guard holds), then put the result in service
     if sc.state == PROBING or sc.state == REIDENTIFYING:
         if sc.freeze_left == 0:

@@ -1,7 +1,9 @@
 """Constrained recursive least squares (CRLS) identifier of an ARMA(na, nb) model.
 
 docs/CONTROLLER-SPEC.md section 5: RLS with the varying forgetting factor of eq. (8d) and the
-paper's constraint beta(t) of eqs. (9)-(10) on the parameter step. Pure kernels over caller-owned
+paper's constraint beta(t) of eqs. (9)-(10) on the parameter step; ``crls_pem_update`` is the
+same step in its recursive prediction-error form (the gain along a filtered regressor), which
+the two-area add-on's ARMAX identifier uses. Pure kernels over caller-owned
 arrays; the only state is theta, P and the forgetting factor.
 """
 
@@ -60,6 +62,21 @@ def crls_update(
     ``work`` holds at least 3 n floats (P phi, the gain K and a copy of theta for rollback).
     ``trace_max`` <= 0 or inf disables the covariance clamp.
     """
+    return crls_pem_update(theta, P, phi, phi, y, rho, constrain, beta0, beta_mode, n1_floor,
+                           p0, trace_max, work)
+
+
+@njit(cache=True, nogil=True)
+def crls_pem_update(
+    theta: np.ndarray, P: np.ndarray, phi: np.ndarray, psi: np.ndarray, y: float, rho: float,
+    constrain: bool, beta0: float, beta_mode: int, n1_floor: float, p0: float,
+    trace_max: float, work: np.ndarray,
+):
+    """``crls_update`` with the gain taken along ``psi`` instead of ``phi``: the recursive
+    prediction-error (maximum-likelihood) form, where phi predicts y (eps = y - theta^T phi)
+    and psi is the gradient of the prediction (phi filtered by 1 / C for an ARMAX model).
+    psi = phi is plain (C)RLS, bit for bit. The constraint of eqs. (9)-(10) acts on the step
+    K eps as in ``crls_update``."""
     n = theta.shape[0]
     p_phi = work[:n]
     gain = work[n : 2 * n]
@@ -72,9 +89,9 @@ def crls_update(
     for i in range(n):
         acc = 0.0
         for j in range(n):
-            acc += P[i, j] * phi[j]
+            acc += P[i, j] * psi[j]
         p_phi[i] = acc
-        denom += phi[i] * acc
+        denom += psi[i] * acc
     if not (denom > 0.0) or not np.isfinite(denom):
         _reset_covariance(P, p0)
         return eps, 1.0, UPDATE_RESET

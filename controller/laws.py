@@ -62,7 +62,9 @@ class LawError(ValueError):
 
 @runtime_checkable
 class Law(Protocol):
-    """What a damping law implements (``limits``, ``diagnostics`` and ``events`` optional)."""
+    """What a damping law implements (``limits``, ``diagnostics``, ``events`` and
+    ``state_space`` optional: the last is the law's small-signal form (A, B, C, D) at Ts from
+    y to u, which Table II closes with the linearised plant)."""
 
     def step(self, y: float, y_ref: float, u_applied: float,
              measurement: np.ndarray) -> float: ...

@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from controller.pole_shift import fill_design_matrix, invert
-from controller.polynomial import max_root_modulus
+from controller.polynomial import max_root_modulus, max_root_modulus_from
 
 
 @njit(cache=True, nogil=True)
@@ -49,14 +49,18 @@ def _numerator_eval(b: np.ndarray, n: int, z: complex) -> complex:
 
 @njit(cache=True, nogil=True)
 def dominant_mode(a: np.ndarray, b: np.ndarray, ts: float, f_lo: float, f_hi: float,
-                  roots: np.ndarray) -> tuple[bool, complex, complex]:
+                  roots: np.ndarray, warm: bool = False) -> tuple[bool, complex, complex]:
     """(found, pole, residue) of the oscillatory pole of B/A (sampled at ``ts``) with a
     frequency in [f_lo, f_hi] Hz and the largest peak gain |r| / max(1 - |p|, 1e-6).
 
     ``a`` = [a1..an], ``b`` = [b1..bn] of A(q^-1) = 1 + a1 q^-1 + ..., B(q^-1) = b1 q^-1 + ...;
-    ``roots`` is a complex workspace of n (it holds every pole on return)."""
+    ``roots`` is a complex workspace of n (it holds every pole on return); ``warm``: its
+    content is the poles of a nearby model to start the root finding from."""
     n = a.shape[0]
-    max_root_modulus(a, n, roots)
+    if warm:
+        max_root_modulus_from(a, n, roots)
+    else:
+        max_root_modulus(a, n, roots)
     found = False
     best_p = 0.0j
     best_r = 0.0j
@@ -79,6 +83,32 @@ def dominant_mode(a: np.ndarray, b: np.ndarray, ts: float, f_lo: float, f_hi: fl
             best_p = p
             best_r = r
     return found, best_p, best_r
+
+
+@njit(cache=True, nogil=True)
+def polish_mode(a: np.ndarray, b: np.ndarray, ts: float, f_lo: float, f_hi: float,
+                p: complex) -> tuple[bool, complex, complex]:
+    """(found, pole, residue) of the pole of B/A that Newton's iteration on A reaches from
+    ``p`` (the dominant pole of a nearby model: a running estimate one sample older), a few
+    Horner evaluations instead of every root; not found when it does not converge, leaves
+    the band or the upper half-plane (the caller then finds every root)."""
+    n = a.shape[0]
+    z = p
+    converged = False
+    for _ in range(8):
+        value, slope = _monic_eval(a, n, z)
+        if slope == 0.0:
+            return False, p, 0.0j
+        step = value / slope
+        z -= step
+        if abs(step) <= 1e-13 * (1.0 + abs(z)):
+            converged = True
+            break
+    f = np.arctan2(z.imag, z.real) / (2.0 * np.pi * ts)
+    if not converged or z.imag <= 1e-9 or f < f_lo or f > f_hi:
+        return False, p, 0.0j
+    _, slope = _monic_eval(a, n, z)
+    return True, z, _numerator_eval(b, n, z) / slope
 
 
 @njit(cache=True, nogil=True)

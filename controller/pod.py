@@ -110,6 +110,10 @@ class LeadLagPod:
     def diagnostics(self) -> dict[str, float]:
         return {"washout_state": float(self._state[0]), "u": self._u}
 
+    def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """The law's small-signal form at Ts (``controller.laws.Law``): ``pod_state_space``."""
+        return pod_state_space(self.params)
+
 
 def warm_up() -> None:
     """Compile or load the POD's kernel (before a paced process says it is ready)."""

@@ -169,6 +169,66 @@ def max_root_modulus(a: np.ndarray, na: int, z: np.ndarray) -> float:
     for k in range(na):
         angle = 2.0 * np.pi * k / na + 0.4
         z[k] = radius * (np.cos(angle) + 1j * np.sin(angle))
+    return _aberth(a, na, z)
+
+
+@njit(cache=True, nogil=True)
+def roots_inside(a: np.ndarray, na: int, radius: float, work: np.ndarray) -> bool:
+    """Whether every root of the monic z^na + a[0] z^(na-1) + ... + a[na-1] lies inside
+    |z| < radius: the Schur-Cohn step-down recursion on the polynomial scaled to the unit
+    circle (every reflection coefficient below 1 in modulus), na^2 / 2 operations and no
+    iteration, where a root finding converges slowly on clustered roots. ``work``: 2 (na + 1)
+    floats."""
+    q = work[: na + 1]
+    r = work[na + 1 : 2 * na + 2]
+    q[0] = 1.0
+    scale = 1.0
+    for i in range(na):
+        scale /= radius
+        q[i + 1] = a[i] * scale
+    for k in range(na, 0, -1):
+        kappa = q[k]
+        if not abs(kappa) < 1.0:
+            return False
+        denominator = 1.0 - kappa * kappa
+        for i in range(k):
+            r[i] = (q[i] - kappa * q[k - i]) / denominator
+        for i in range(k):
+            q[i] = r[i]
+    return True
+
+
+@njit(cache=True, nogil=True)
+def max_root_modulus_from(a: np.ndarray, na: int, z: np.ndarray) -> float:
+    """``max_root_modulus`` started from the roots ``z`` already holds (those of a nearby
+    polynomial: a running estimate's last roots), which a few iterations polish; a cold start
+    when they are not na finite, well separated values (a repeated root, such as the zeros
+    of trailing zero coefficients, converges linearly and is no start to polish from)."""
+    if na <= 1:
+        return max_root_modulus(a, na, z)
+    scale = 0.0
+    for i in range(na):
+        scale = max(scale, abs(a[i]) ** (1.0 / (i + 1)))  # the roots' size (Fujiwara)
+    for k in range(na):
+        if not np.isfinite(z[k].real) or not np.isfinite(z[k].imag):
+            return max_root_modulus(a, na, z)
+        scale = max(scale, abs(z[k]))
+    for k in range(na):
+        for j in range(k):
+            if abs(z[j] - z[k]) <= 1e-6 * scale:
+                return max_root_modulus(a, na, z)
+    for k in range(na):
+        # real coefficients keep real starts real: nudge them off the axis, so that two
+        # real roots can become a complex pair
+        if abs(z[k].imag) <= 1e-9 * scale:
+            z[k] += 1j * 1e-3 * scale * (k + 1) / na
+    return _aberth(a, na, z)
+
+
+@njit(cache=True, nogil=True)
+def _aberth(a: np.ndarray, na: int, z: np.ndarray) -> float:
+    """Aberth-Ehrlich iterations on the roots of the monic polynomial from the guesses in z;
+    the largest modulus."""
     for _ in range(_MAX_ABERTH_ITER):
         largest_step = 0.0
         for k in range(na):
@@ -190,7 +250,8 @@ def max_root_modulus(a: np.ndarray, na: int, z: np.ndarray) -> float:
                         diff = zk - z[j]
                         if diff != 0.0:
                             repulsion += 1.0 / diff
-                step = ratio / (1.0 - ratio * repulsion)
+                denominator = 1.0 - ratio * repulsion
+                step = ratio / denominator if denominator != 0.0 else ratio
             z[k] = zk - step
             largest_step = max(largest_step, abs(step) / (1.0 + abs(zk)))
         if largest_step <= 1e-15:

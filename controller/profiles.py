@@ -4,10 +4,15 @@ variants of the two-area plant.
 One table serves the batch studies and the controller process, so that a lockstep run over
 Zenoh and a batch run of the same scenario configure the same controller (``make_addon``).
 
-The two-area plant's add-on comes in three variants (``ADDON_VARIANTS``):
+The two-area plant's add-on comes in four variants (``ADDON_VARIANTS``):
 
 - ``pi+st``: the self-tuning add-on (``controller.addon``): it commissions itself online from
-  no model (or starts warm from a saved one) and keeps its model valid;
+  no model (or starts warm from a saved one), identifies an ARMAX model with the paper's
+  constrained RLS in its prediction-error form and re-designs its pole-shift law from the
+  running estimate every sample;
+- ``pi+st-frozen``: the same add-on with the model in service frozen between commissionings
+  (plain RLS of an ARX model every 100 ms, the law designed once per commissioned model):
+  the ``pi+st`` of the releases before this one, ``FROZEN_ADDON``;
 - ``pi+st-fixed``: the add-on of the first round, a pole-shift law with alpha fixed at a decay
   shift of ADDON_DECAY_SHIFT per second on an ARX(4, 4) model commissioned offline at
   condition II (``tools/studies/commission.py``) that adapts slowly from it (docs/ARCHITECTURE.md,
@@ -31,9 +36,16 @@ ADDON_CONDITIONING = {"na": 4, "nb": 4, "washout_s": 3.0, "lowpass_hz": 1.5, "ts
 """What the commissioned model was fitted with; the controller must condition the same way."""
 MODEL_FILE = "two_area_model.json"
 """The fixed add-on's model (``upfc-hil study commission --addon pi+st-fixed``)."""
-WARM_MODEL_FILE = "two_area_addon_model.json"
-"""The self-tuning add-on's own commissioning at condition II (``upfc-hil study commission``):
-what ``pi+st`` starts warm from in Table II."""
+WARM_MODEL_FILES = {"pi+st": "two_area_addon_model.json",
+                    "pi+st-frozen": "two_area_frozen_model.json"}
+"""The self-tuning add-ons' own commissionings at condition II (``upfc-hil study commission
+--addon VARIANT``): what ``pi+st`` and ``pi+st-frozen`` start warm from in Table II."""
+FROZEN_ADDON = {"noise_order": 0, "pem": False, "interleave": False, "constrain": False,
+                "follow": False, "effort_rms_max": 0.15}
+"""``pi+st-frozen``'s ``AddonConfig`` overrides: the add-on as it was before its law followed
+the identifier (docs/ARCHITECTURE.md, "The self-tuning add-on")."""
+SELF_TUNING_VARIANTS = {"pi+st": {}, "pi+st-frozen": FROZEN_ADDON}
+"""The variants that are a ``SelfTuningAddon``, with their configuration."""
 
 SPEC_ST_ADDON = {"na": 3, "nb": 3, "u_min": -0.55, "u_max": 0.55, "alpha_min": 0.5,
                  "alpha_max": 1.0, "theta0": None, "p0": 1e6, "t_on": 8, "washout_s": 0.0,
@@ -59,9 +71,9 @@ def commissioned_model() -> dict:
 
 
 @cache
-def warm_model() -> dict:
-    """The packaged model the self-tuning add-on commissioned itself at condition II."""
-    return json.loads(resources.files("controller").joinpath("data", WARM_MODEL_FILE)
+def warm_model(variant: str = "pi+st") -> dict:
+    """The packaged model a self-tuning add-on variant commissioned itself at condition II."""
+    return json.loads(resources.files("controller").joinpath("data", WARM_MODEL_FILES[variant])
                       .read_text())
 
 
@@ -90,13 +102,14 @@ def addon_overrides(layout: int, variant: str = "pi+st", u_limit: float | None =
     """The command line's controller settings as ``make_addon`` overrides: a symmetric |u|
     limit, alpha's lower bound (the self-tuning add-on's one-step rule), probing allowed."""
     overrides: dict = {} if alpha_min is None else {"alpha_min": alpha_min}
-    self_tuning = layout == LAYOUT_TWO_AREA and variant == "pi+st"
+    self_tuning = layout == LAYOUT_TWO_AREA and variant in SELF_TUNING_VARIANTS
     if u_limit is not None:
         overrides.update({"u_max": u_limit} if self_tuning
                          else {"u_min": -u_limit, "u_max": u_limit})
     if not probe:
         if not self_tuning:
-            raise ValueError(f"--no-probe is the self-tuning add-on's (pi+st), not {variant}'s")
+            raise ValueError(f"--no-probe is the self-tuning add-ons' (pi+st, pi+st-frozen), "
+                             f"not {variant}'s")
         overrides["probe"] = False
     return overrides
 
@@ -113,10 +126,11 @@ def make_addon(layout: int, variant: str = "pi+st", overrides: dict | None = Non
         raise ValueError(f"no controller for measurement layout {layout}")
     if variant not in ADDON_VARIANTS:
         raise ValueError(f"add-on must be one of {ADDON_VARIANTS}, got {variant!r}")
-    if variant == "pi+st":
-        return SelfTuningAddon(model=model, **overrides)
+    if variant in SELF_TUNING_VARIANTS:
+        return SelfTuningAddon(model=model, **{**SELF_TUNING_VARIANTS[variant], **overrides})
     if model is not None:
-        raise ValueError(f"{variant} starts from its packaged model; --model-in is for pi+st")
+        raise ValueError(f"{variant} starts from its packaged model; --model-in is for "
+                         f"{' and '.join(SELF_TUNING_VARIANTS)}")
     base = _two_area_addon() if variant == "pi+st-fixed" else {**_two_area_addon(),
                                                                **SPEC_ST_ADDON}
     return SelfTuningController(**{**base, **overrides})

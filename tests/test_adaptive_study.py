@@ -83,7 +83,11 @@ def test_a_small_study_end_to_end(tmp_path):
     rows = {r["setting"]: r for r in data["rows"]}
     assert rows["pi+st"]["addon_status"] == "in service"
     assert rows["pi+st"]["counters"]["commissions"] == 1
-    assert 0.4 < rows["pi+st"]["addon_mode"]["freq_hz"] < 0.55
+    # the law's mode when the fault came, against the linearised plant's (0.498 Hz, 3.0 %)
+    before = rows["pi+st"]["law_mode_before"]
+    truth = data["meta"]["pi_modes"]["300MW-250km"]
+    assert before["freq_hz"] == pytest.approx(truth["freq_hz"], rel=0.05)
+    assert abs(before["damping_ratio"] - truth["damping_ratio"]) < 0.03
     text = (tmp_path / "adaptive.md").read_text()
     assert "## Every case that counts" in text and "| pi+st |" in text
     assert (tmp_path / "adaptive.csv").read_text().count("\n") == 3

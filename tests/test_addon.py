@@ -23,6 +23,7 @@ from controller.mode_model import (
     mode_polynomials,
     to_control_rate,
 )
+from controller.profiles import FROZEN_ADDON
 
 TS = 0.02
 
@@ -219,12 +220,13 @@ def test_without_probing_it_never_excites_the_plant(commissioned):
     assert "probing" not in run["status"] and "waiting" not in run["status"]
 
 
-def test_it_reidentifies_when_the_plant_changes():
-    """The mode moves from 0.45 Hz to 0.30 Hz with a kick (a line opening would): the
+def test_the_frozen_add_on_reidentifies_when_the_plant_changes():
+    """pi+st-frozen, whose model changes only by commissioning. The mode moves from 0.45 Hz
+    to 0.30 Hz with a kick (a line opening would): the
     identifier, tracking in closed loop, leaves the model in service behind; the add-on
     stops its law, probes again and puts the new mode in service (here 75 s after the
     change: closed-loop data say little, so it is slow)."""
-    addon = SelfTuningAddon()
+    addon = SelfTuningAddon(**FROZEN_ADDON)
     run = run_loop(ModePlant(noise=0.02, seed=4), addon, 240.0, change_at=70.0,
                    new_mode=(0.30, 0.03))
     assert addon.counters["reidentifications"] == 1

@@ -65,7 +65,9 @@ def test_a_model_commissioned_in_lockstep_starts_the_next_run_warm(tmp_path):
     warm = json.loads((tmp_path / "b" / "controller-stats.json").read_text())
     assert warm["controller"]["status"] == "in service"
     assert warm["controller"]["state_changes"] == 1
-    assert warm["controller"]["mode"]["freq_hz"] == pytest.approx(saved["mode"]["freq_hz"])
+    # started on the saved model, the law then follows the running estimate (3 s here)
+    assert warm["controller"]["mode"]["freq_hz"] == pytest.approx(saved["mode"]["freq_hz"],
+                                                                  rel=0.02)
     # the state changes are events in the controller's recording
     printed = subprocess.run([str(RERUN), "rrd", "print", str(tmp_path / "a" /
                                                               "controller.rrd")],
@@ -96,7 +98,7 @@ def test_simulate_commissions_saves_and_starts_warm(tmp_path, capsys):
 
 def test_bad_add_on_options_are_clear_errors(tmp_path, capsys):
     assert main(["simulate", "I-A", "--controller", "pi+st-fixed", "--no-probe"]) == 2
-    assert "--no-probe is the self-tuning add-on's" in capsys.readouterr().err
+    assert "--no-probe is the self-tuning add-ons'" in capsys.readouterr().err
     (tmp_path / "bad.json").write_text('{"kind": "something else"}')
     assert main(["simulate", "I-A", "--controller", "pi+st", "--model-in",
                  str(tmp_path / "bad.json")]) == 2
@@ -106,15 +108,17 @@ def test_bad_add_on_options_are_clear_errors(tmp_path, capsys):
     assert "no self-tuning model in service" in capsys.readouterr().err
 
 
-def test_the_packaged_warm_model_is_the_add_ons_own_commissioning():
-    """controller/data/two_area_addon_model.json is what ``upfc-hil study commission``
-    makes: the add-on commissioning itself at condition II, ambient seed 1."""
-    packaged = warm_model()
-    made = commission_addon("II", seed=1)
+@pytest.mark.parametrize("variant", ["pi+st", "pi+st-frozen"])
+def test_the_packaged_warm_models_are_the_add_ons_own_commissioning(variant):
+    """controller/data/two_area_addon_model.json (two_area_frozen_model.json) is what
+    ``upfc-hil study commission --addon VARIANT`` makes: the add-on commissioning itself at
+    condition II, ambient seed 1 (pi+st then 60 s in service, its law following)."""
+    packaged = warm_model(variant)
+    made = commission_addon("II", seed=1, variant=variant)
     np.testing.assert_allclose(made["theta"], packaged["theta"], rtol=1e-9, atol=1e-12)
     assert made["mode"]["freq_hz"] == pytest.approx(packaged["mode"]["freq_hz"])
     assert made["error_ms"] == pytest.approx(packaged["error_ms"])
-    assert 0.42 < made["mode"]["freq_hz"] < 0.5  # condition II: 0.46 Hz by linearisation
+    assert 0.45 < made["mode"]["freq_hz"] < 0.52  # condition II: 0.498 Hz by linearisation
 
 
 def test_fixed_and_spec_add_ons_keep_their_behaviour():

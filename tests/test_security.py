@@ -622,7 +622,9 @@ def test_a_default_realtime_run_cannot_be_hijacked_and_insecure_still_runs(tmp_p
     assert frames["rejected_total"] == 0
     # every control that reached the plant was the controller's (none foreign arrived)
     assert frames["accepted"] <= seen["controller"]["controls_published"]
-    insecure = _hijack("lockstep", tmp_path / "insecure", ["--insecure"], duration=6.0)
+    # lockstep runs as fast as the pair answers: 15 s of plant time leave the rogue time to
+    # link (once here a 6 s run ended with the rogue never linked)
+    insecure = _hijack("lockstep", tmp_path / "insecure", ["--insecure"], duration=15.0)
     # without authentication anyone could link, see the measurements and answer them (the
     # rogue that offers a password refuses an acceptor without authentication itself)
     assert insecure["exit"] == 0 and insecure["links"] == [1, 0] and insecure["answered"] > 0

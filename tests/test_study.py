@@ -50,28 +50,39 @@ def test_ringdown_of_a_small_disturbance_agrees_with_the_linearised_modes(condit
 
 
 def test_table2_smoke_writes_every_output(tmp_path):
-    result = table2(tmp_path, scenarios=["I-A"], duration_s=10.0, workers=2, progress=False)
+    result = table2(tmp_path, scenarios=["II-C"], duration_s=10.0, workers=2, progress=False)
     rows = json.loads((tmp_path / "table2.json").read_text())
-    assert [r["setting"] for r in rows] == ["none", "pi", "pi+st", "pi+st-fixed",
-                                            "pi+st-spec", "pi+pod"]
+    assert [r["setting"] for r in rows] == ["none", "pi", "pi+st", "pi-soft", "pi+st-frozen",
+                                            "pi+st-fixed", "pi+st-spec", "pi+pod"]
     for row in rows:
-        assert {"condition", "disturbance", "setting", "freq_hz", "damping_ratio"} <= set(row)
-        assert row["condition"] == "I" and row["disturbance"] == "A"
-        assert 0.4 < row["freq_hz"] < 0.5
-        assert (tmp_path / "runs" / "I-A" / row["setting"] / "run.rrd").exists()
-    by = {r["setting"]: r["damping_ratio"] for r in rows}
-    assert by["pi"] > by["none"] + 0.03  # the PI controls damp (measured: +5.7 pp)
-    # and the self-tuning add-on in service (warm) more, as the fixed one does
-    assert by["pi+st"] > by["pi"] + 0.03
-    assert by["pi+st-fixed"] > by["pi"] + 0.03
-    assert by["pi+pod"] > by["pi"] + 0.03  # the lead-lag POD tuned at II damps I-A too
+        assert {"condition", "disturbance", "setting", "freq_hz", "damping_ratio", "fig13",
+                "control_effort"} <= set(row)
+        assert row["condition"] == "II" and row["disturbance"] == "C"
+        assert 0.4 < row["freq_hz"] < 0.55
+        assert (tmp_path / "runs" / "II-C" / row["setting"] / "run.rrd").exists()
+    by = {r["setting"]: r for r in rows}
+    z = {s: r["damping_ratio"] for s, r in by.items()}
+    assert z["pi"] > z["none"] + 0.03  # Table IV's PI controls damp II (measured: +3.5 pp)
+    # and the self-tuning add-on in service (warm) more, as the frozen, fixed and POD do
+    for setting in ("pi+st", "pi+st-frozen", "pi+st-fixed", "pi+pod"):
+        assert z[setting] > z["pi"] + 0.03, setting
+    # each law with a small-signal form, closed with the linearised plant at its end-of-run
+    # design, has the damping the matrix pencil finds in the run (within 1 point here)
+    for setting in ("pi+st", "pi+st-frozen", "pi+pod"):
+        assert by[setting]["closed_loop"]["max_abs_z"] < 1.0
+        assert by[setting]["closed_loop"]["damping_ratio"] == pytest.approx(z[setting],
+                                                                           abs=0.01), setting
+    assert by["pi"]["closed_loop"] is None and by["pi+st-fixed"]["closed_loop"] is None
+    effort = by["pi+st"]["control_effort"]
+    assert 0.0 < effort["u_rms"] <= effort["u_max_abs"] <= 0.55
+    assert by["pi"]["fig13"]["v7_max_dev_after_pu"] < 0.05  # the paper's |dV7| <= 0.05 pu
     csv_lines = (tmp_path / "table2.csv").read_text().splitlines()
-    assert len(csv_lines) == 7 and csv_lines[0].startswith("condition,disturbance,setting")
+    assert len(csv_lines) == 9 and csv_lines[0].startswith("condition,disturbance,setting")
     text = (tmp_path / "table2.md").read_text()
-    assert "| I | I-A |" in text and "0.46 / 2.4" in text and "## Targets" in text
+    assert "| II | II-C |" in text and "0.44 / 5.1" in text and "## Targets" in text
+    assert "Fig. 13 and control effort" in text and "eig / Prony" in text
     names = sorted(p.name for p in result["figures"])
-    assert names == ["fig10-I-A.png", "fig11-I-A.png", "fig12-I-A.png", "fig14-I-A.png",
-                     "fig15-I-A.png"]
+    assert names == ["fig17-II-C.png"]
     assert all(p.stat().st_size > 10_000 for p in result["figures"])
 
 
@@ -154,9 +165,11 @@ def test_the_packaged_commissioned_model_reproduces():
     made = commission()
     np.testing.assert_allclose(made["theta"], packaged["theta"], rtol=1e-9, atol=1e-12)
     assert made["conditioning"] == packaged["conditioning"] == ADDON_CONDITIONING
-    # the probe sees the inter-area mode (modes: 0.44-0.48 Hz at 5-7 % under pi)
+    # the probe sees one oscillatory mode in the band; an ARX(4, 4) at 20 ms puts it at
+    # 0.39 Hz / 30 % on the Table IV plant, whose inter-area mode is at 0.498 Hz / 3.0 %
+    # (why the self-tuning add-on identifies with 100 ms lags: docs/CONTROLLER-SPEC.md 13)
     (mode,) = [m for m in made["modes"] if 0.2 < m["freq_hz"] < 0.8]
-    assert 0.45 < mode["freq_hz"] < 0.6 and 0.0 < mode["damping_ratio"] < 0.15
+    assert 0.3 < mode["freq_hz"] < 0.6 and 0.0 < mode["damping_ratio"] < 0.4
     assert made["fit_residual_rms"] < 1e-3 * made["signal_rms"]
 
 

@@ -368,6 +368,7 @@ def run_bench(repeats: int = 5, jit: bool = True, hil_s: float = 0.0,
     result = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                           "processor": platform.machine()},
               "controller": controller_bench(repeats), "addon": addon_bench(repeats),
+              "addon_frozen": addon_bench(repeats, "pi+st-frozen"),
               "plant": plant_bench(repeats)}
     if jit:
         result["jit"] = jit_bench()
@@ -423,8 +424,8 @@ ADDON_TRACE = {"name": "bench-addon", "condition": {"p78_mw": 210, "tie_km": 400
 """The add-on's benchmark trace: commissioning (40 s), a fault, then the line 7-8b out."""
 
 
-def addon_trace() -> dict:
-    """Record the self-tuning add-on's inputs in closed loop on ADDON_TRACE (batch), with the
+def addon_trace(variant: str = "pi+st") -> dict:
+    """Record a self-tuning add-on's inputs in closed loop on ADDON_TRACE (batch), with the
     state it was in at each sample."""
     from bridge.wire import LAYOUT_TWO_AREA
     from controller.profiles import make_addon
@@ -433,7 +434,7 @@ def addon_trace() -> dict:
     scenario = parse_scenario(ADDON_TRACE)
     plant = make_plant(scenario, "pi+st")
     plant.reset()
-    addon = make_addon(LAYOUT_TWO_AREA, "pi+st")
+    addon = make_addon(LAYOUT_TWO_AREA, variant)
     n = round(scenario.duration_s / SAMPLE_TIME_S)
     every = round(SAMPLE_TIME_S / plant.dt)
     inputs = np.empty((n, 3))
@@ -447,15 +448,16 @@ def addon_trace() -> dict:
     return {"inputs": inputs, "states": states, "counters": addon.counters}
 
 
-def addon_bench(repeats: int = 5) -> dict:
-    """The self-tuning add-on's step on the recorded two-area trace, per state, against the
-    2 ms deadline; a fresh add-on per repeat, which goes through the recorded states."""
+def addon_bench(repeats: int = 5, variant: str = "pi+st") -> dict:
+    """A self-tuning add-on's step on its recorded two-area trace, per state, against the
+    2 ms deadline; a fresh add-on per repeat, which goes through the recorded states
+    (pi+st re-designs its law at every sample in service, pi+st-frozen never)."""
     from bridge.wire import LAYOUT_TWO_AREA
     from controller.profiles import make_addon
 
-    trace = addon_trace()
+    trace = addon_trace(variant)
     inputs = trace["inputs"]
-    make_addon(LAYOUT_TWO_AREA, "pi+st").step(0.0)  # warm-up
+    make_addon(LAYOUT_TWO_AREA, variant).step(0.0)  # warm-up
     gc.collect()
     gc.freeze()
     gc.disable()
@@ -463,7 +465,7 @@ def addon_bench(repeats: int = 5) -> dict:
         parts: list[np.ndarray] = []
         replayed: list[str] = []
         for _ in range(repeats):
-            addon = make_addon(LAYOUT_TWO_AREA, "pi+st")
+            addon = make_addon(LAYOUT_TWO_AREA, variant)
             states: list[str] = []
 
             def call(k, addon=addon, states=states):
@@ -477,7 +479,8 @@ def addon_bench(repeats: int = 5) -> dict:
         gc.unfreeze()
     ns = np.concatenate(parts)
     per_state = np.array(replayed * repeats)
-    result = {"trace": "210 MW / 400 km, ambient seed 1, 200 s: commissioning, a 3-phase "
+    result = {"variant": variant,
+              "trace": "210 MW / 400 km, ambient seed 1, 200 s: commissioning, a 3-phase "
                        "fault at 50 s, 7-8b out from 80 s", "step": _percentiles(ns),
               "target_p99_us": TARGET_P99_US, "deadline_us": 2000.0,
               "states_replayed_as_recorded": replayed == trace["states"],

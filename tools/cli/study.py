@@ -53,11 +53,16 @@ def _run_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_table2(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("runs/table2"), help="output folder")
+def _add_table_i_runs(parser: argparse.ArgumentParser, out: str) -> None:
+    """The flags of a study over Table I's runs: its folder, which runs, how long."""
+    parser.add_argument("--out", type=Path, default=Path(out), help="output folder")
     parser.add_argument("--runs", default=",".join(TABLE_I),
                         help=f"comma-separated runs (default: {','.join(TABLE_I)})")
     parser.add_argument("--duration", type=positive_float, default=20.0, help="seconds (20)")
+
+
+def _add_table2(parser: argparse.ArgumentParser) -> None:
+    _add_table_i_runs(parser, "runs/table2")
     parser.add_argument("--dt", type=positive_float, default=1e-3, help="plant step (0.001 s)")
     parser.add_argument("--tuned-gains", type=Path, metavar="FILE",
                         help="tune-pi.json: adds a pi-tuned column")
@@ -174,9 +179,11 @@ def _run_delay(args: argparse.Namespace) -> int:
 
 
 def _add_commission(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--addon", choices=("pi+st", "pi+st-fixed"), default="pi+st",
+    parser.add_argument("--addon", choices=("pi+st", "pi+st-frozen", "pi+st-fixed"),
+                        default="pi+st",
                         help="whose model (pi+st: controller/data/two_area_addon_model.json; "
-                             "pi+st-fixed: controller/data/two_area_model.json)")
+                             "pi+st-frozen: two_area_frozen_model.json; pi+st-fixed: "
+                             "two_area_model.json)")
     parser.add_argument("--condition", default="II", help="I, II, III or IV (II)")
     parser.add_argument("--amplitude", type=positive_float,
                         help="PRBS amplitude on delta m_se (pi+st: its own, 0.055; "
@@ -191,11 +198,14 @@ def _add_commission(parser: argparse.ArgumentParser) -> None:
 
 def _run_commission(args: argparse.Namespace) -> int:
     from controller.addon import save_model
+    from controller.profiles import WARM_MODEL_FILES
     from tools.studies.commission import Probe, commission, commission_addon, write_model
 
-    if args.addon == "pi+st":
-        model = commission_addon(args.condition, args.seed, args.amplitude, args.duration)
-        path = save_model(model, args.out or Path("runs/commission/two_area_addon_model.json"))
+    if args.addon in WARM_MODEL_FILES:
+        model = commission_addon(args.condition, args.seed, args.amplitude, args.duration,
+                                 variant=args.addon)
+        path = save_model(model, args.out or Path("runs/commission")
+                          / WARM_MODEL_FILES[args.addon])
         print(json.dumps({k: model[k] for k in ("theta", "mode", "validity",
                                                  "commissioned_at_s")}, indent=2))
     else:
@@ -216,16 +226,31 @@ def _add_adaptive(parser: argparse.ArgumentParser) -> None:
                         help="the bench's reduced study (2 conditions, A, 2 quiet times, "
                              "1 seed)")
     parser.add_argument("--seeds", type=positive_int, help="ambient seeds 1..N (default 3)")
+    parser.add_argument("--settings", metavar="LIST",
+                        help="comma-separated settings to run (default: all; pi is always "
+                             "run, every ratio is to it)")
+    parser.add_argument("--st-params", type=json_object, metavar="JSON",
+                        help="the self-tuning add-on's overrides (pi+st, its warm start, the "
+                             "oracle), e.g. '{\"noise_order\": 0, \"pem\": false}'")
     _add_engine(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def _run_adaptive(args: argparse.Namespace) -> int:
-    from tools.studies.adaptive import AdaptiveStudy, reduced, run_study
+    from tools.studies.adaptive import SETTINGS, AdaptiveStudy, reduced, run_study
 
     study = reduced() if args.quick else AdaptiveStudy()
     if args.seeds:
         study = dataclasses.replace(study, seeds=tuple(range(1, args.seeds + 1)))
+    if args.settings:
+        chosen = args.settings.split(",")
+        unknown = sorted(set(chosen) - set(SETTINGS))
+        if unknown:
+            raise ValueError(f"unknown settings {unknown}; the study's: {', '.join(SETTINGS)}")
+        study = dataclasses.replace(study, settings=tuple(s for s in SETTINGS
+                                                          if s == "pi" or s in chosen))
+    if args.st_params:
+        study = dataclasses.replace(study, addon=tuple(sorted(args.st_params.items())))
     out = writable_dir(args.out)
     result = run_study(out, study, workers=args.workers, progress=not args.quiet,
                        scheduler=args.scheduler)
@@ -233,6 +258,40 @@ def _run_adaptive(args: argparse.Namespace) -> int:
     print(f"wrote {out / 'adaptive.md'}, adaptive.json, adaptive.csv and "
           f"{len(result['figures'])} figures in {out / 'figures'} "
           f"({result['meta']['wall_s'] / 60:.1f} min)")
+    return 0
+
+
+def _add_pi_gains(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=Path("runs/pi-gains"),
+                        help="output folder")
+    _add_engine(parser)
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _run_pi_gains(args: argparse.Namespace) -> int:
+    from tools.studies.pi_gains import pi_gains
+
+    out = writable_dir(args.out)
+    pi_gains(out, args.workers, not args.quiet, args.scheduler)
+    print((out / "pi-gains.md").read_text(), end="")
+    print(f"wrote {out / 'pi-gains.md'}, pi-gains.json")
+    return 0
+
+
+def _add_crls(parser: argparse.ArgumentParser) -> None:
+    _add_table_i_runs(parser, "runs/crls")
+    _add_engine(parser)
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _run_crls(args: argparse.Namespace) -> int:
+    from tools.studies.crls import crls_study
+
+    out = writable_dir(args.out)
+    crls_study(out, args.runs.split(","), args.duration, args.workers, not args.quiet,
+               args.scheduler)
+    print((out / "crls.md").read_text(), end="")
+    print(f"wrote {out / 'crls.md'}, crls.json")
     return 0
 
 
@@ -245,13 +304,18 @@ STUDIES = (
      "inter-area damping target by the eigenvalues)", _add_tune_pod, _run_tune_pod),
     ("delay", "the add-on's delay margin: damping against an added control delay",
      _add_delay, _run_delay),
+    ("pi-gains", "Table IV's PI gains on this model, one loop at a time, by the "
+     "eigenvalues (and the other readings of the table)", _add_pi_gains, _run_pi_gains),
+    ("crls", "the paper's RLS against its constrained RLS through every Table I run (the "
+     "add-on's guard on and off)", _add_crls, _run_crls),
     ("commission", "commission an add-on at one condition: the self-tuning one commissions "
      "itself (its probe, ambient on); the fixed one is probed open loop and fitted offline",
      _add_commission, _run_commission),
     ("sweep", "operating-condition sweeps (grid or Latin hypercube) on Dask: one table, "
      "heat maps, resumable", _add_sweep, _run_sweep),
     ("adaptive", "the self-tuning add-on over the P78 x tie grid, disturbances A, E, G after "
-     "quiet times, line-out cases, ambient on, against pi, pi+st-fixed, a warm start and an "
+     "quiet times, line-out cases, ambient on, against pi, the frozen, fixed and specified "
+     "add-ons, a warm start and an "
      "oracle", _add_adaptive, _run_adaptive),
 )
 """(name, help, add_arguments, run) of each study: a new study is one entry."""

@@ -29,6 +29,8 @@ between its samples): alpha, its status code (``bridge.wire.CONTROL_STATUS``), t
 and damping ratio of the mode its law works on, and the validity scores of its model in
 service and of its identifier's estimate. An add-on run then adds the identified parameters
 (``a1`` .. ``a_n``, ``b1`` .. ``b_n``)."""
+SATURATED = 0.549
+"""|u| at or above this counts as saturated (the limit is 0.55)."""
 COLUMN = {name: k for k, name in enumerate(COLUMNS)}
 """Each column's index: code addresses columns by name, never by position."""
 FLOWS = slice(COLUMN["p78_mw"], COLUMN["q_line_mvar"] + 1)
@@ -48,6 +50,9 @@ class SimulationResult:
     columns: tuple[str, ...] = COLUMNS
     model: dict | None = None
     """The self-tuning add-on's model in service at the end (for ``--model-out``)."""
+    law_state_space: tuple | None = None
+    """The law's small-signal form at the end of the run, when it has one
+    (``controller.laws.Law``): what the closed-loop eigenvalues are computed with."""
 
     def column(self, name: str) -> np.ndarray:
         return self.data[:, self.columns.index(name)]
@@ -148,7 +153,10 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
             break
     wall = time.perf_counter() - started
     model = ctl.model() if isinstance(ctl, SelfTuningAddon) and ctl.in_service else None
-    result = SimulationResult(scenario, setting, dt, data, wall, {}, columns, model)
+    small_signal = getattr(ctl.law if isinstance(ctl, GuardedLaw) else ctl, "state_space",
+                           None)
+    result = SimulationResult(scenario, setting, dt, data, wall, {}, columns, model,
+                              small_signal() if small_signal is not None else None)
     result.summary = summarise(result, n, ctl, events)
     return result
 
@@ -188,6 +196,7 @@ def summarise(result: SimulationResult, n_planned: int, ctl, events: list[dict])
         "p78_swing_by_5s_window_mw": windows,
         "max_speed_deviation": float(np.max(np.abs(result.data[:, SPEEDS] - 1.0))),
         "max_abs_delta_m_se": float(np.max(np.abs(result.column("delta_m_se")))),
+        **_fig13_and_effort(result, t),
     }
     if ctl is not None:
         summary["st_counters"] = ctl.counters
@@ -198,10 +207,31 @@ def summarise(result: SimulationResult, n_planned: int, ctl, events: list[dict])
         freq, damping = ctl.mode
         summary["addon_mode"] = {"freq_hz": float(freq), "damping_ratio": float(damping)}
         if isinstance(ctl, SelfTuningAddon):
+            summary["largest_step"] = ctl.largest_step
             freq, damping = ctl.identified_mode
             summary["addon_identified_mode"] = {"freq_hz": float(freq),
                                                 "damping_ratio": float(damping)}
     return summary
+
+
+def _fig13_and_effort(result: SimulationResult, t: np.ndarray) -> dict:
+    """The paper's Fig. 13 figures of merit (the shunt bus voltage held within 0.05 pu, the
+    DC link regulated) and the add-on's control effort, over the run and from the end of the
+    last disturbance on."""
+    after = t >= result.scenario.disturbance_end_s(float(t[-1]))
+    v7, v_dc, u = (result.column(name) for name in ("v7_pu", "v_dc_pu", "delta_m_se"))
+
+    def largest(x: np.ndarray) -> float:
+        return float(np.max(np.abs(x))) if x.size else float("nan")
+
+    return {"fig13": {"v7_max_dev_pu": largest(v7 - v7[0]),
+                      "v7_max_dev_after_pu": largest(v7[after] - v7[0]),
+                      "v_dc_max_dev_pu": largest(v_dc - 1.0),
+                      "v_dc_max_dev_after_pu": largest(v_dc[after] - 1.0)},
+            "control_effort": {"u_max_abs": largest(u), "u_rms": float(np.sqrt(np.mean(u * u))),
+                               "saturated_share": float(np.mean(np.abs(u) >= SATURATED)),
+                               "u_rms_after": float(np.sqrt(np.mean(u[after] ** 2)))
+                               if after.any() else float("nan")}}
 
 
 def write_outputs(result: SimulationResult, out: Path) -> dict[str, Path]:

@@ -6,13 +6,23 @@ for every setting), and cases where circuit 7-8b opens for good and a second fau
 30 s later; ambient excitation on, several seeds (a case's figure is its median over seeds).
 Settings, paired on the same realisation of the ambient processes:
 
-- ``pi``: the PI controls alone, the reference of every ratio;
+- ``pi``: the PI controls alone (Table IV's gains), the reference of every ratio;
 - ``pi+st-fixed``: the add-on of the first round (a model commissioned offline at II);
-- ``pi+st``: the self-tuning add-on from no model (it probes, then damps);
+- ``pi+st-spec``: the paper's algorithm as docs/CONTROLLER-SPEC.md specifies it;
+- ``pi+st-frozen``: the self-tuning add-on with its model frozen between commissionings,
+  from no model;
+- ``pi+st``: the self-tuning add-on from no model (it probes, then damps, its law following
+  the running estimate);
 - ``pi+st-warm``: the same add-on started from the model it commissioned itself at II;
 - ``oracle``: the same law on a model the add-on's identifier fitted offline at the case's
-  own condition (60 s of probing without ambient), never re-identified;
+  own condition (60 s of probing without ambient), held (the law does not follow);
 - ``pi+pod``: the conventional lead-lag POD tuned at condition II (``controller/pod.py``).
+
+Besides the ratios, each run records the mode the law works on when its disturbance comes
+(against the linearised plant's inter-area eigenvalue at the grid point: the identifier's
+bias under the ambient load noise) and, in the line-out cases, 30 s after the opening when the
+second fault comes (against the eigenvalue of the plant with 7-8b open, at its new
+equilibrium: how fast the law follows the plant).
 
 Runs share work: one quiet run per (condition, seed, setting) to the end of the longest quiet
 time, snapshots at each disturbance instant, and each disturbance run from its snapshot.
@@ -35,20 +45,29 @@ from bridge.wire import LAYOUT_TWO_AREA
 from controller.addon import SelfTuningAddon
 from controller.profiles import make_addon, warm_model
 from emulator.ambient import Ambient
-from emulator.modes import jacobian
+from emulator.modes import electromechanical_modes, jacobian
 from emulator.power_flow import PowerFlowError
 from emulator.scenarios import DISTURBANCES, Event, disturbance_event, parse_scenario
 from emulator.two_area import Condition, TwoAreaPlant
 from tools.analysis.figures import pyplot
 from tools.analysis.ringdown import RingdownError, analyse, dominant_mode
+from tools.drivers.batch import SATURATED
 from tools.drivers.stepping import Recorder, advance, study_addon
 from tools.studies.engine import Engine
+from tools.studies.runs import INTER_AREA_BAND_HZ
 
-SETTINGS = ("pi", "pi+st-fixed", "pi+st", "pi+st-warm", "oracle", "pi+pod")
+SETTINGS = ("pi", "pi+st-fixed", "pi+st-spec", "pi+st-frozen", "pi+st", "pi+st-warm", "oracle",
+            "pi+pod")
+FOLLOWS = ("pi+st", "pi+st-frozen", "pi+st-warm", "oracle")
+"""The settings whose law works on an identified mode (checked against the eigenvalues)."""
+TODAY_MEDIAN = 0.767
+"""pi+st's median RMS ratio in the study before its law followed the identifier (on the
+plant with the earlier PI gains): the issue's bar."""
+TRACK_FREQ = 0.05
+TRACK_DAMPING = 0.03
+"""The law's mode counts as the plant's within 5 % in frequency and 3 points of damping."""
 OPEN_CASE = "open+"
 """Disturbance label prefix of the line-out cases (``open+A``: 7-8b out, then fault A)."""
-SATURATED = 0.549
-"""|u| at or above this counts as saturated (the limit is 0.55)."""
 PI_UNSTABLE = 1e-3
 """A grid point whose pi linearisation has an eigenvalue with a real part above this (1/s)
 is one where pi itself is small-signal unstable."""
@@ -93,7 +112,7 @@ def window_rms(t: np.ndarray, p78: np.ndarray, start: float, length: float) -> f
 
 def _damping(t: np.ndarray, p78: np.ndarray, start: float, end: float) -> float | None:
     try:
-        mode = dominant_mode(analyse(t, p78, start=start, end=end), 0.2, 0.8)
+        mode = dominant_mode(analyse(t, p78, start=start, end=end), *INTER_AREA_BAND_HZ)
     except RingdownError:
         return None
     return float(mode.damping_ratio)
@@ -110,7 +129,8 @@ def growing(t: np.ndarray, p78: np.ndarray, start: float, length: float = 60.0) 
 
 def _controller(setting: str, condition: Condition, models: dict, addon: dict):
     if setting == "oracle":
-        return make_addon(LAYOUT_TWO_AREA, "pi+st", {**addon, "probe": False},
+        return make_addon(LAYOUT_TWO_AREA, "pi+st", {**addon, "probe": False,
+                                                     "follow": False},
                           model=models["oracle"][condition.name])
     return study_addon(setting, addon, models["warm"])
 
@@ -151,9 +171,12 @@ def run_task(task: Task, models: dict) -> list[dict]:
         plant.schedule((_open_line(opening), fault))
         end = fault.end_s + s.window_delay_s + s.window_s
         rec = Recorder(round(end / s.dt) + 1, s.dt, 0.0)
-        ok = advance(plant, ctl, end, rec)
+        ok = advance(plant, ctl, fault.start_s, rec)
+        tracked = _law_mode(ctl)
+        ok = ok and advance(plant, ctl, end, rec)
         row = _branch_row(base, f"{OPEN_CASE}{s.second_fault}", s.open_after_s, rec, fault,
                           ok, s, ctl)
+        row["law_mode_after_opening"] = tracked
         row["quiet_std_mw"] = float(np.std(rec.p78[(rec.t >= 1.0) & (rec.t < opening)
                                                   & (np.arange(rec.t.size) < rec.n)]))
         row["wall_s"] = time.perf_counter() - started
@@ -164,7 +187,7 @@ def run_task(task: Task, models: dict) -> list[dict]:
     alive = True
     for q in sorted(s.quiet_s):
         alive = alive and advance(plant, ctl, t0 + q, rec)
-        snapshots[q] = (plant.snapshot(), copy.deepcopy(ctl))
+        snapshots[q] = (plant.snapshot(), copy.deepcopy(ctl), _law_mode(ctl))
     quiet = {"growing": growing(rec.t[: rec.n], rec.p78[: rec.n], t0, longest)
              if alive else True, "quiet_alive": alive}
     branch_plant = plant
@@ -172,7 +195,7 @@ def run_task(task: Task, models: dict) -> list[dict]:
     for q in sorted(s.quiet_s):
         std = float(np.std(rec.p78[(rec.t >= 1.0) & (rec.t < t0 + q)]))
         for letter in s.disturbances:
-            state, ctl_state = snapshots[q]
+            state, ctl_state, before = snapshots[q]
             branch_plant.restore(state)
             event = disturbance_event(letter, t0 + q)
             branch_plant.schedule((event,))
@@ -182,7 +205,7 @@ def run_task(task: Task, models: dict) -> list[dict]:
                              branch_plant.time)
             ok = advance(branch_plant, branch_ctl, end, brec)
             row = _branch_row(base, letter, q, brec, event, ok, s, branch_ctl)
-            rows.append({**row, "quiet_std_mw": std, **quiet})
+            rows.append({**row, "quiet_std_mw": std, "law_mode_before": before, **quiet})
     for row in rows:
         row["wall_s"] = (time.perf_counter() - started) / len(rows)
     return rows
@@ -208,15 +231,24 @@ def _branch_row(base: dict, disturbance: str, q: float, rec: Recorder, event: Ev
     return row
 
 
+def _law_mode(ctl) -> dict | None:
+    """The mode the law works on now (None for a law without one)."""
+    if ctl is None or not hasattr(ctl, "mode"):
+        return None
+    freq, damping = ctl.mode
+    return {"freq_hz": float(freq), "damping_ratio": float(damping)}
+
+
 def _worker(args: tuple[Task, dict]) -> list[dict]:
     return run_task(*args)
 
 
-def conditions(study: AdaptiveStudy) -> tuple[list[Condition], list[dict], dict]:
-    """The grid points whose power flow solves, why the others are left out, and each
-    point's largest real part of the linearised plant's eigenvalues under pi (1/s): at
-    800 km per circuit the series PI's own integrators are unstable (a real mode)."""
-    found, skipped, growth = [], [], {}
+def conditions(study: AdaptiveStudy) -> tuple[list[Condition], list[dict], dict, dict]:
+    """The grid points whose power flow solves, why the others are left out, each point's
+    largest real part of the linearised plant's eigenvalues under pi (1/s: at 800 km per
+    circuit the series PI's own integrators are unstable, a real mode) and its inter-area
+    mode under pi (frequency, damping ratio)."""
+    found, skipped, growth, modes = [], [], {}, {}
     for p78 in study.p78_mw:
         for tie in study.tie_km:
             condition = Condition(f"{p78:g}MW-{tie:g}km", p78, tie)
@@ -226,9 +258,34 @@ def conditions(study: AdaptiveStudy) -> tuple[list[Condition], list[dict], dict]
                 skipped.append({"p78_mw": p78, "tie_km": tie, "reason": str(exc)})
                 continue
             found.append(condition)
-            eigenvalues = np.linalg.eigvals(jacobian(plant.f, plant.x0))
-            growth[condition.name] = float(eigenvalues.real.max())
-    return found, skipped, growth
+            A = jacobian(plant.f, plant.x0)
+            growth[condition.name] = float(np.linalg.eigvals(A).real.max())
+            modes[condition.name] = _inter_area(A, plant)
+    return found, skipped, growth, modes
+
+
+def _inter_area(A: np.ndarray, plant: TwoAreaPlant) -> dict:
+    mode = min(electromechanical_modes(A, [g.name for g in plant.network.generators]),
+               key=lambda m: m.freq_hz)
+    return {"freq_hz": mode.freq_hz, "damping_ratio": mode.damping_ratio}
+
+
+def opened_mode(condition: Condition, dt: float = 1e-3, settle_s: float = 120.0
+                ) -> dict | None:
+    """The inter-area mode of the plant under pi after 7-8b opened for good: linearised at
+    the equilibrium it settles to (``settle_s`` without ambient), on that topology; None
+    when it loses synchronism."""
+    plant = TwoAreaPlant(condition, "pi", dt)
+    plant.reset()
+    plant.schedule((_open_line(1.0),))
+    if not advance(plant, None, settle_s, Recorder(round(settle_s / dt) + 2, dt, 0.0)):
+        return None
+    return _inter_area(jacobian(lambda x: plant.f(x, 0.0, in_force=True), plant.x.copy()),
+                       plant)
+
+
+def _opened_worker(args: tuple[Condition, float]) -> dict | None:
+    return opened_mode(*args)
 
 
 def oracle_model(condition: Condition, dt: float = 1e-3, probe_s: float = 60.0,
@@ -253,7 +310,7 @@ def run_study(out: Path, study: AdaptiveStudy = AdaptiveStudy(), workers: int | 
     """Run the study into ``out``: adaptive.{json,csv,md} and figures/ (on the embedded
     cluster of ``workers`` processes, or the Dask cluster at ``scheduler``)."""
     started = time.perf_counter()
-    found, skipped, growth = conditions(study)
+    found, skipped, growth, modes = conditions(study)
     models = {"warm": warm_model(), "oracle": {}}
     tasks = [Task(c, seed, setting, study, open_line) for c in found for seed in study.seeds
              for setting in study.settings
@@ -267,6 +324,10 @@ def run_study(out: Path, study: AdaptiveStudy = AdaptiveStudy(), workers: int | 
                                                  for c in found],
                                 f"{len(found)} oracle commissionings")
             models["oracle"] = {c.name: model for c, model in zip(found, fitted, strict=True)}
+        opened = {} if not study.open_line else dict(zip(
+            (c.name for c in found),
+            engine.map(_opened_worker, [(c, study.dt) for c in found],
+                       f"{len(found)} plants linearised after 7-8b opened"), strict=True))
         rows = [row for rows in engine.map(_worker, [(task, models) for task in tasks],
                                            f"{len(tasks)} runs")
                 for row in rows]
@@ -276,13 +337,15 @@ def run_study(out: Path, study: AdaptiveStudy = AdaptiveStudy(), workers: int | 
             engine, study.warm_start_seeds)
     unstable = [(c.p78_mw, c.tie_km) for c in found if growth[c.name] > PI_UNSTABLE]
     summary = assess(rows, study)
+    summary["law_modes"] = law_modes(rows, found, modes, opened, study)
     summary["excluding_pi_unstable"] = assess(
         [r for r in rows if (r["p78_mw"], r["tie_km"]) not in unstable], study)
     summary["excluding_pi_unstable"].pop("cases_table")
     if warm is not None:
         summary["warm_start"] = warm
     meta = {"study": asdict(study), "conditions": [asdict(c) for c in found],
-            "pi_growth_per_s": growth, "pi_unstable": unstable,
+            "pi_growth_per_s": growth, "pi_unstable": unstable, "pi_modes": modes,
+            "opened_modes": opened,
             "skipped": skipped, "wall_s": time.perf_counter() - started,
             "runs": len(rows), "workers": n_workers}
     out.mkdir(parents=True, exist_ok=True)
@@ -370,7 +433,11 @@ def assess(rows: list[dict], study: AdaptiveStudy) -> dict:
                   and c["pi+st"]["rms_ratio"] <= c["pi+st-fixed"]["rms_ratio"] - 0.02]
         s = summary["pi+st"]
         o = summary["oracle"]
+        frozen = summary.get("pi+st-frozen", {}).get("rms_ratio_median")
         summary["targets"] = {
+            f"median_rms_ratio_at_most_{TODAY_MEDIAN}": s["rms_ratio_median"] <= TODAY_MEDIAN,
+            "median_rms_ratio_at_most_pi+st-frozen's": frozen is not None
+            and s["rms_ratio_median"] <= frozen,
             "median_rms_ratio_at_most_0.85": s["rms_ratio_median"] <= 0.85,
             "rms_ratio_at_most_1.05_everywhere": s["rms_ratio_max"] <= 1.05,
             "within_0.05_of_oracle_median": abs(s["rms_ratio_median"]
@@ -383,6 +450,54 @@ def assess(rows: list[dict], study: AdaptiveStudy) -> dict:
             "no_growing_oscillation": s["growing_cases"] == 0,
         }
     return summary
+
+
+def _mode_error(law: dict | None, truth: dict | None) -> dict | None:
+    if law is None or truth is None or not math.isfinite(law["freq_hz"]):
+        return None
+    freq = law["freq_hz"] / truth["freq_hz"] - 1.0
+    damping = law["damping_ratio"] - truth["damping_ratio"]
+    return {"freq_hz": law["freq_hz"], "damping_ratio": law["damping_ratio"],
+            "freq_error": freq, "damping_error": damping,
+            "within": abs(freq) <= TRACK_FREQ and abs(damping) <= TRACK_DAMPING}
+
+
+def law_modes(rows: list[dict], found: list[Condition], modes: dict, opened: dict,
+              study: AdaptiveStudy) -> dict:
+    """The mode each law works on against the eigenvalues: when a disturbance comes (the
+    intact plant's inter-area mode; each seed's median over the quiet times: the identifier's
+    bias under ambient noise) and 30 s after 7-8b opened (the opened plant's)."""
+    names = {(c.p78_mw, c.tie_km): c.name for c in found}
+    bias: dict = {}
+    tracking: dict = {}
+    for setting in (s for s in study.settings if s in FOLLOWS):
+        for r in rows:
+            if r["setting"] != setting:
+                continue
+            name = names[(r["p78_mw"], r["tie_km"])]
+            if r["disturbance"].startswith(OPEN_CASE):
+                err = _mode_error(r.get("law_mode_after_opening"), opened.get(name))
+                if err is not None:
+                    tracking.setdefault(setting, {}).setdefault(name, {})[r["seed"]] = err
+            elif r.get("law_mode_before") is not None:
+                err = _mode_error(r["law_mode_before"], modes[name])
+                if err is not None:
+                    bias.setdefault(setting, {}).setdefault(name, {}) \
+                        .setdefault(r["seed"], {})[r["quiet_s"]] = err
+    for points in bias.values():
+        for name, seeds in points.items():
+            points[name] = {seed: {key: _median([e[key] for e in by_q.values()])
+                                   for key in ("freq_hz", "damping_ratio", "freq_error",
+                                               "damping_error")}
+                            for seed, by_q in seeds.items()}
+            for err in points[name].values():
+                err["within"] = (abs(err["freq_error"]) <= TRACK_FREQ
+                                 and abs(err["damping_error"]) <= TRACK_DAMPING)
+    share = {setting: float(np.mean([e["within"] for seeds in points.values()
+                                     for e in seeds.values()]))
+             for setting, points in tracking.items()}
+    return {"bias": bias, "tracking": tracking, "tracking_share_within": share,
+            "truth": modes, "opened": opened}
 
 
 def _write_csv(rows: list[dict], path: Path) -> None:
@@ -434,6 +549,36 @@ def _breakdown(table: list[dict], key: str, settings) -> list[str]:
     return lines
 
 
+def _law_mode_lines(law: dict) -> list[str]:
+    """The law's mode against the eigenvalues, per grid point and seed."""
+    lines = ["", "## The law's mode against the linearised plant", "",
+             "When the disturbance comes (each seed: the median over the quiet times; the "
+             "plant intact; 'within': 5 % in frequency and 3 points of damping):", "",
+             *_mode_table(law["bias"], law["truth"])]
+    if law["tracking"]:
+        lines += ["", "30 s after circuit 7-8b opened for good (against the opened plant's "
+                  "eigenvalue at its new equilibrium):", "",
+                  *_mode_table(law["tracking"], law["opened"]),
+                  "", "Share of line-out cases within, by setting: " + ", ".join(
+                      f"{s} {100 * v:.0f} %" for s, v in law["tracking_share_within"].items())]
+    return lines
+
+
+def _mode_table(by_setting: dict, truths: dict) -> list[str]:
+    lines = ["| setting | grid point | eigenvalue (Hz / %) | law's mode per seed (Hz / %) | "
+             "within |", "|---|---|---|---|---|"]
+    for setting, points in by_setting.items():
+        for name, seeds in points.items():
+            truth = truths[name]
+            cells = ", ".join(f"{e['freq_hz']:.3f} / {100 * e['damping_ratio']:.1f}"
+                              for _, e in sorted(seeds.items()))
+            within = sum(e["within"] for e in seeds.values())
+            lines.append(f"| {setting} | {name} | {truth['freq_hz']:.3f} / "
+                         f"{100 * truth['damping_ratio']:.2f} | {cells} | {within} of "
+                         f"{len(seeds)} |")
+    return lines
+
+
 def markdown(summary: dict, meta: dict, table: list[dict]) -> str:
     s = meta["study"]
     quiet = ", ".join(f"{q:g}" for q in s["quiet_s"])
@@ -457,6 +602,8 @@ def markdown(summary: dict, meta: dict, table: list[dict]) -> str:
              *_breakdown(counted, "disturbance", s["settings"]),
              "", "## Median RMS ratio by quiet time before the disturbance", "",
              *_breakdown(counted, "quiet_s", s["settings"])]
+    if "law_modes" in summary:
+        lines += _law_mode_lines(summary["law_modes"])
     if "warm_start" in summary:
         w = summary["warm_start"]
         lines += ["", "## Warm start: I-A with the fault after 1, 5, 20 and 60 s", "",

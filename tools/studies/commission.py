@@ -1,8 +1,9 @@
 """Commissioning the add-ons: the models they start from.
 
-``commission_addon`` lets the self-tuning add-on commission itself (its own probe, with
+``commission_addon`` lets a self-tuning add-on commission itself (its own probe, with
 ambient excitation) and returns its model: the packaged
-``controller/data/two_area_addon_model.json`` that ``pi+st`` starts warm from in Table II.
+``controller/data/two_area_addon_model.json`` that ``pi+st`` starts warm from in Table II (and
+``two_area_frozen_model.json``, ``pi+st-frozen``'s).
 
 The rest is the fixed add-on's (``pi+st-fixed``) commissioning:
 
@@ -27,9 +28,9 @@ from typing import Any
 import numpy as np
 from scipy.signal import lfilter
 
-from bridge.wire import SAMPLE_TIME_S
+from bridge.wire import LAYOUT_TWO_AREA, SAMPLE_TIME_S
 from controller.addon import SelfTuningAddon
-from controller.profiles import ADDON_CONDITIONING
+from controller.profiles import ADDON_CONDITIONING, make_addon
 from controller.self_tuning import prefilter_coefficients
 from emulator.ambient import Ambient
 from emulator.scenarios import CONDITIONS
@@ -114,19 +115,30 @@ def write_model(model: dict, path: Path) -> Path:
     return path
 
 
+REFINE_S = 60.0
+"""How long ``pi+st`` runs in service after its commissioning before its model is taken:
+its law follows the estimate, which goes on learning in closed loop (``pi+st-frozen``'s
+model changes only by commissioning: it is taken at once)."""
+
+
 def commission_addon(condition: str = "II", seed: int = 1, probe_amplitude: float | None = None,
-                     commission_s: float | None = None, dt: float = 1e-3) -> dict:
-    """The self-tuning add-on commissioning itself: it probes the plant at ``condition`` with
-    ambient excitation (seed ``seed``) from no model until its model is in service; returns
-    that model with how it was made (what ``pi+st`` starts warm from). The probe's amplitude
-    and duration default to the add-on's own."""
+                     commission_s: float | None = None, dt: float = 1e-3,
+                     variant: str = "pi+st") -> dict:
+    """A self-tuning add-on variant commissioning itself: it probes the plant at ``condition``
+    with ambient excitation (seed ``seed``) from no model until its model is in service (and
+    ``pi+st`` then REFINE_S in service); returns that model with how it was made (what the
+    variant starts warm from). The probe's amplitude and duration default to the add-on's
+    own."""
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}; use {', '.join(CONDITIONS)}")
     ambient = Ambient(seed=seed)
     overrides: dict[str, Any] = {k: v for k, v in (("probe_amplitude", probe_amplitude),
                                                    ("commission_s", commission_s))
                                  if v is not None}
-    addon = SelfTuningAddon(**overrides)
+    addon = make_addon(LAYOUT_TWO_AREA, variant, overrides)
+    if not isinstance(addon, SelfTuningAddon):
+        raise ValueError(f"{variant} is not a self-tuning add-on (use pi+st or pi+st-frozen)")
+    refine_s = REFINE_S if addon.config.follow else 0.0
     probe_amplitude = addon.config.probe_amplitude
     commission_s = addon.config.commission_s
     plant = TwoAreaPlant(CONDITIONS[condition], "pi+st", dt, ambient=ambient)
@@ -142,6 +154,12 @@ def commission_addon(condition: str = "II", seed: int = 1, probe_amplitude: floa
     else:
         raise RuntimeError(f"the add-on found no usable mode at condition {condition} in "
                            f"{4 * commission_s:g} s of probing")
+    commissioned_at = plant.time
+    for _ in range(round(refine_s / SAMPLE_TIME_S)):
+        for _ in range(every):
+            plant.step()
+        plant.u = addon.step(*plant.controller_inputs())
     return {**addon.model(), "condition": condition, "ambient": ambient.as_dict(),
             "probe_amplitude": probe_amplitude, "commission_s": commission_s,
-            "commissioned_at_s": plant.time, "made_by": "upfc-hil study commission"}
+            "commissioned_at_s": commissioned_at, "in_service_s": refine_s,
+            "variant": variant, "made_by": "upfc-hil study commission"}

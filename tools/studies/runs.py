@@ -9,15 +9,28 @@ from pathlib import Path
 
 import numpy as np
 
+from bridge.wire import SAMPLE_TIME_S
 from controller.profiles import warm_model
-from emulator.scenarios import Scenario, load_scenario
+from emulator.scenarios import CONDITIONS, Scenario, load_scenario
 from emulator.two_area import UpfcModel
+from tools.analysis.closed_loop import (
+    closed_loop,
+    damping_ratio,
+    discrete_plant,
+    inter_area,
+    linearise,
+    spectral_radius,
+)
 from tools.analysis.ringdown import RingdownError, analyse, dominant_mode
 from tools.drivers.batch import SimulationResult, make_plant, simulate, write_outputs
 from tools.studies.engine import run_on_engine
 
-INTER_AREA_BAND_HZ = (0.2, 0.8)
-"""Where the inter-area mode lies in every condition (paper: 0.43-0.58 Hz; ours 0.43-0.48)."""
+INTER_AREA_BAND_HZ = (0.3, 0.7)
+"""Where the inter-area mode lies in every condition and setting (paper: 0.43-0.58 Hz; the
+linearised plant's, open loop and closed with each law: 0.40-0.55 Hz). 0.2-0.8 Hz let in the
+transient a saturated add-on leaves in the window: II-C under pi+st fitted a 0.76 Hz, 29 %
+component with more energy than the inter-area mode (0.457 Hz, 13.3 %; the closed loop's
+eigenvalue 0.444 Hz, 14.2 %), which no eigenvalue of the closed loop has."""
 WINDOW_DELAY_S = 0.5
 """The analysis window opens this long after the last event ends (fault cleared)."""
 
@@ -50,7 +63,8 @@ class StudyRun:
     meas_delay_s: float = 0.0
     """... and of the measurements on their way to it."""
     warm: bool = False
-    """pi+st starts warm from its packaged condition-II commissioning (``warm_model``)."""
+    """A self-tuning add-on (pi+st, pi+st-frozen) starts warm from its packaged condition-II
+    commissioning (``warm_model``)."""
 
 
 def analysis_window(scenario: Scenario, last_sample_s: float) -> tuple[float, float]:
@@ -77,7 +91,7 @@ def study_row(run: StudyRun) -> dict:
     result = simulate(scenario, run.setting, dt=run.dt, duration=run.duration_s, plant=plant,
                       st_params=dict(run.st_params), delay_s=run.delay_s,
                       meas_delay_s=run.meas_delay_s,
-                      addon_model=warm_model() if run.warm else None)
+                      addon_model=warm_model(run.setting) if run.warm else None)
     if run.out is not None:
         write_outputs(result, Path(run.out))
     return inter_area_row(run, scenario, result)
@@ -98,7 +112,11 @@ def inter_area_row(run: StudyRun, scenario: Scenario, result: SimulationResult) 
            "note": "", "alpha_range": result.summary.get("alpha_range"),
            "law_mode": result.summary.get("addon_mode"),
            "identified_mode": result.summary.get("addon_identified_mode",
-                                                 result.summary.get("addon_mode"))}
+                                                 result.summary.get("addon_mode")),
+           "fig13": result.summary["fig13"], "control_effort": result.summary["control_effort"],
+           "counters": result.summary.get("st_counters"),
+           "largest_step": result.summary.get("largest_step"),
+           "closed_loop": _closed_loop(condition, run, result)}
     if not row["completed"]:
         row["note"] = "the run lost synchronism before its end"
         return row
@@ -111,6 +129,18 @@ def inter_area_row(run: StudyRun, scenario: Scenario, result: SimulationResult) 
     row.update(freq_hz=mode.freq_hz, damping_ratio=mode.damping_ratio,
                amplitude_mw=mode.amplitude, snr_db=fit.snr_db)
     return row
+
+
+def _closed_loop(condition: str, run: StudyRun, result: SimulationResult) -> dict | None:
+    """The inter-area eigenvalue of the linearised plant closed with the law as it stood at the
+    end of the run (its small-signal form), for the Table I conditions at the default gains."""
+    if result.law_state_space is None or run.gains or condition not in CONDITIONS:
+        return None
+    lin = linearise(condition)
+    z = closed_loop(lin, discrete_plant(lin, SAMPLE_TIME_S), result.law_state_space)
+    s = inter_area(z, lin, SAMPLE_TIME_S)
+    return {"freq_hz": abs(s.imag) / (2 * np.pi), "damping_ratio": damping_ratio(s),
+            "max_abs_z": spectral_radius(z)}
 
 
 def run_all(runs: Sequence[StudyRun], workers: int | None = None,

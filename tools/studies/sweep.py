@@ -29,8 +29,9 @@ from emulator.power_flow import PowerFlowError
 from emulator.scenarios import disturbance_event
 from emulator.two_area import Condition, TwoAreaPlant
 from tools.analysis.ringdown import RingdownError, analyse, dominant_mode
+from tools.drivers.batch import SATURATED
 from tools.drivers.stepping import Recorder, advance, study_addon
-from tools.studies.adaptive import SATURATED, window_rms
+from tools.studies.adaptive import window_rms
 from tools.studies.engine import Engine, package_version, warm_kernels
 from tools.studies.runs import INTER_AREA_BAND_HZ
 from tools.studies.sweep_spec import AXES, SweepPoint, SweepSpec, case_key, points

@@ -1,9 +1,13 @@
 """The paper's Table II: every Table I run (condition and disturbance) under ``none``,
-``pi``, ``pi+st`` (the self-tuning add-on in service, started warm from the model it
-commissioned itself at condition II), ``pi+st-fixed`` and ``pi+st-spec`` (and, when tuned
-gains are given, ``pi`` with them), each a batch simulation in a worker process; the
+``pi`` (Table IV's gains), ``pi+st`` (the self-tuning add-on in service, started warm from
+the model it commissioned itself at condition II), and beside them ``pi-soft`` (the earlier
+gains), ``pi+st-frozen`` (warm too), ``pi+st-fixed``, ``pi+st-spec`` and ``pi+pod`` (and, when
+tuned gains are given, ``pi`` with them), each a batch simulation in a worker process; the
 inter-area mode is estimated from P78 as the paper applies Prony analysis to the
-short-circuit response of P78 (``tools.studies.runs``)."""
+short-circuit response of P78 (``tools.studies.runs``). Each row also carries the paper's
+Fig. 13 figures (|dV7|, the DC link), the add-on's control effort and, for a law with a
+small-signal form, the inter-area eigenvalue of the linearised plant closed with the law as
+it stood at the end of the run."""
 
 import json
 import time
@@ -14,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from bridge.wire import SAMPLE_TIME_S
+from controller.profiles import WARM_MODEL_FILES
 from emulator.scenarios import TABLE_I, load_scenario
 from tools.analysis.figures import pyplot
 from tools.studies.runs import (
@@ -28,9 +33,12 @@ from tools.studies.runs import (
 )
 
 SETTINGS = ("none", "pi", "pi+st")
-"""The settings the Table II targets order; the table adds pi+st-fixed, pi+st-spec and the
-lead-lag POD (pi+pod, tuned at condition II: ``upfc-hil study tune-pod``)."""
-EXTRA_ADDONS = ("pi+st-fixed", "pi+st-spec", "pi+pod")
+"""The settings the Table II targets order; the table adds the earlier PI gains (pi-soft),
+the frozen, fixed and specified add-ons and the lead-lag POD (pi+pod, tuned at condition II:
+``upfc-hil study tune-pod``)."""
+EXTRA_SETTINGS = ("pi-soft", "pi+st-frozen", "pi+st-fixed", "pi+st-spec", "pi+pod")
+LAWS = ("pi+st", "pi+st-frozen", "pi+pod")
+"""The columns whose law has a small-signal form: their end-of-run eigenvalue check."""
 TUNED_LABEL = "pi-tuned"
 """The extra Table II column: ``pi`` with the gains found by ``tune-pi``."""
 PAPER_TABLE_II: dict[str, dict[str, Any]] = {
@@ -55,12 +63,12 @@ def table2_runs(out: Path | None, scenarios: Sequence[str] = TABLE_I,
     add-on's parameters in the ``pi+st`` column."""
     st = tuple(sorted((st_params or {}).items()))
     columns: list[tuple[str, str, _Pairs, _Pairs]] = [
-        (s, s, (), st if s == "pi+st" else ()) for s in (*SETTINGS, *EXTRA_ADDONS)]
+        (s, s, (), st if s == "pi+st" else ()) for s in (*SETTINGS, *EXTRA_SETTINGS)]
     if tuned_gains:
         columns.append(("pi", TUNED_LABEL, tuple(sorted(tuned_gains.items())), ()))
     return [StudyRun(name, setting, label, duration_s, dt, gains, params,
                      None if out is None else str(out / "runs" / name / label),
-                     warm=setting == "pi+st")
+                     warm=setting in WARM_MODEL_FILES)
             for name in scenarios for setting, label, gains, params in columns]
 
 
@@ -174,19 +182,10 @@ def table2_markdown(rows: list[dict], verdict: dict, meta: dict) -> str:
         lines.append(f"| {name} | " + " | ".join(
             f"{by_key[(name, label)]['p78_rms_mw']:.2f}" if (name, label) in by_key else "-"
             for label in labels) + " |")
-    adapted = [r for r in rows if r["setting"] == "pi+st" and r.get("alpha_range")]
-    if adapted:
-        lines += ["", "The self-tuning add-on (pi+st) in each run: alpha's range, the mode its "
-                  "law works on, and the mode of its identifier's estimate at the end of the "
-                  "run (after the fault):", "",
-                  "| Run | alpha min | alpha max | law's mode (Hz / %) | identified at the end "
-                  "(Hz / %) |", "|---|---|---|---|---|"]
-        for r in adapted:
-            law, ident = r["law_mode"], r["identified_mode"]
-            lines.append(f"| {r['condition']}-{r['disturbance']} | {r['alpha_range'][0]:.4f} | "
-                         f"{r['alpha_range'][1]:.4f} | {law['freq_hz']:.3f} / "
-                         f"{100 * law['damping_ratio']:.1f} | {ident['freq_hz']:.3f} / "
-                         f"{100 * ident['damping_ratio']:.1f} |")
+    lines += _frequency_lines(rows, scenarios)
+    lines += _effort_lines(by_key, scenarios, labels)
+    lines += _self_tuning_lines(rows)
+    lines += _eigenvalue_lines(by_key, scenarios, labels)
     notes = [r for r in rows if r["note"]]
     if notes:
         lines += ["", "Runs without a mode estimate:", ""]
@@ -204,6 +203,98 @@ def table2_markdown(rows: list[dict], verdict: dict, meta: dict) -> str:
                          f"pi - none = {c['pi_gain_pp']:+.2f} pp")
     lines += [f"- all targets met: **{yes_no(verdict['target_met'])}**", ""]
     return "\n".join(lines) + "\n"
+
+
+def _frequency_lines(rows: list[dict], scenarios: list[str]) -> list[str]:
+    """none -> pi: the inter-area frequency's change per condition (mean of its runs), ours
+    beside the paper's."""
+    lines = ["", "The inter-area frequency from none to pi, condition means (Hz):", "",
+             "| Condition | none | pi | change | paper none | paper pi | paper change |",
+             "|---|---|---|---|---|---|---|"]
+    for cond in dict.fromkeys(n.partition("-")[0] for n in scenarios):
+        freq = {}
+        for setting in ("none", "pi"):
+            values = [r["freq_hz"] for r in rows if r["condition"] == cond
+                      and r["setting"] == setting and r["freq_hz"] is not None]
+            freq[setting] = float(np.mean(values)) if values else None
+        paper = PAPER_TABLE_II.get(cond)
+        if freq["none"] is None or freq["pi"] is None or paper is None:
+            continue
+        lines.append(f"| {cond} | {freq['none']:.3f} | {freq['pi']:.3f} | "
+                     f"{freq['pi'] - freq['none']:+.3f} | {paper['none'][0]} | "
+                     f"{paper['pi'][0]} | {paper['pi'][0] - paper['none'][0]:+.2f} |")
+    return lines
+
+
+def _effort_lines(by_key: dict, scenarios: list[str], labels: list[str]) -> list[str]:
+    """The paper's Fig. 13 figures and the add-on's control effort, from the end of the
+    disturbance on."""
+    shown = [label for label in labels if label not in ("none",)]
+    lines = ["", "Fig. 13 and control effort, from the end of the disturbance on: largest "
+             "|dV7| (pu, the paper: within 0.05), largest |v_dc - 1| (pu of 42.4 kV), and for "
+             "the add-ons largest |u|, RMS of u, share of samples at the limit:", "",
+             "| Run | setting | max dV7 | max dv_dc | max u | u RMS | saturated |",
+             "|---|---|---|---|---|---|---|"]
+    for name in scenarios:
+        for label in shown:
+            r = by_key.get((name, label))
+            if r is None or r.get("fig13") is None:
+                continue
+            f, e = r["fig13"], r["control_effort"]
+            addon = label not in ("pi", "pi-soft", "pi-tuned")
+            lines.append(f"| {name} | {label} | {f['v7_max_dev_after_pu']:.4f} | "
+                         f"{f['v_dc_max_dev_after_pu']:.4f} | "
+                         + (f"{e['u_max_abs']:.3f} | {e['u_rms_after']:.3f} | "
+                            f"{100 * e['saturated_share']:.1f} % |" if addon else "- | - | - |"))
+    return lines
+
+
+def _self_tuning_lines(rows: list[dict]) -> list[str]:
+    """The self-tuning add-ons in each run: alpha's range, the CRLS constraint's binds, the
+    re-designs, the largest parameter step, the law's mode and the identifier's at the end."""
+    adapted = [r for r in rows if r["setting"] in WARM_MODEL_FILES and r.get("alpha_range")]
+    if not adapted:
+        return []
+    lines = ["", "The self-tuning add-ons in each run: alpha's range, how often the CRLS "
+             "constraint cut an update, how often the law was re-designed from the running "
+             "estimate, the largest parameter step of one update, the mode the law works on "
+             "and the mode of the identifier's estimate at the end of the run:", "",
+             "| Run | add-on | alpha min | alpha max | constrained | re-designs | largest step "
+             "| law's mode (Hz / %) | identified at the end (Hz / %) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in adapted:
+        law, ident, counters = r["law_mode"], r["identified_mode"], r["counters"] or {}
+        lines.append(f"| {r['condition']}-{r['disturbance']} | {r['setting']} | "
+                     f"{r['alpha_range'][0]:.4f} | {r['alpha_range'][1]:.4f} | "
+                     f"{counters.get('constrained', 0)} | {counters.get('redesigns', 0)} | "
+                     f"{r['largest_step']:.3g} | {law['freq_hz']:.3f} / "
+                     f"{100 * law['damping_ratio']:.1f} | {ident['freq_hz']:.3f} / "
+                     f"{100 * ident['damping_ratio']:.1f} |")
+    return lines
+
+
+def _eigenvalue_lines(by_key: dict, scenarios: list[str], labels: list[str]) -> list[str]:
+    """Each law at its end-of-run design closed with the linearised plant, beside the
+    ringdown's damping of the same run."""
+    laws = [label for label in labels if label in LAWS]
+    lines = ["", "The inter-area mode of the linearised plant closed with each law as it stood "
+             "at the end of the run (eigenvalues) beside the matrix pencil's of the run "
+             "(damping %; the run is nonlinear where the fault drove the add-on into its "
+             "limit, and a self-tuning law changes during the window):", "",
+             "| Run | " + " | ".join(f"{law} eig / Prony (diff)" for law in laws) + " |",
+             "|---|" + "---|" * len(laws)]
+    for name in scenarios:
+        cells = []
+        for label in laws:
+            r = by_key.get((name, label))
+            eig = None if r is None else r.get("closed_loop")
+            if r is None or eig is None or r["damping_ratio"] is None:
+                cells.append("-")
+                continue
+            z_e, z_p = 100 * eig["damping_ratio"], 100 * r["damping_ratio"]
+            cells.append(f"{z_e:.2f} / {z_p:.2f} ({z_e - z_p:+.2f})")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
 
 
 FIGURES = (

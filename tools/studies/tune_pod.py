@@ -24,10 +24,14 @@ import numpy as np
 
 from bridge.wire import SAMPLE_TIME_S
 from controller.pod import PodParams, pod_state_space
-from emulator import dynamics as dyn
-from emulator.modes import electromechanical_modes, jacobian
 from emulator.scenarios import CONDITIONS
-from emulator.two_area import TwoAreaPlant
+from tools.analysis.closed_loop import (
+    closed_loop,
+    discrete_plant,
+    linearise,
+    residue,
+    spectral_radius,
+)
 
 DEFAULT_TARGET = 0.15
 """The issue's target: inter-area damping of at least 15 % at condition II, by eigenvalues."""
@@ -36,74 +40,12 @@ MAX_STAGE_DEG = 60.0
 GAINS = np.logspace(-3, 1.5, 300)
 
 
-def linearise(condition: str = "II", dt: float = 1e-3) -> dict:
-    """A, B, C, D of the plant under pi with the add-on input, and its inter-area mode."""
-    plant = TwoAreaPlant(CONDITIONS[condition], "pi+st", dt)
-    x0 = plant.x0.copy()
-    A = jacobian(lambda x: plant.f(x, 0.0), x0)
-    du = 1e-4
-    B = (plant.f(x0, du) - plant.f(x0, -du)) / (2 * du)
-    C = jacobian(lambda x: plant.outputs(x, 0.0)[dyn.A_P78:dyn.A_P78 + 1], x0)[0]
-    D = float((plant.outputs(x0, du)[dyn.A_P78] - plant.outputs(x0, -du)[dyn.A_P78])
-              / (2 * du))
-    names = [g.name for g in plant.network.generators]
-    modes = electromechanical_modes(A, names)
-    inter_area = min(modes, key=lambda m: m.freq_hz)
-    return {"A": A, "B": B, "C": C, "D": D, "mode": inter_area, "names": names}
-
-
-def residue(lin: dict) -> complex:
-    """The inter-area mode's residue from the add-on input to P78."""
-    eigenvalues, right = np.linalg.eig(lin["A"])
-    i = int(np.argmin(np.abs(eigenvalues - lin["mode"].eigenvalue)))
-    left = np.linalg.inv(right)
-    return complex((lin["C"] @ right[:, i]) * (left[i] @ lin["B"]))
-
-
 def lead_lag(phase_rad: float, omega: float) -> tuple[float, float]:
     """(T1, T2) of one stage giving ``phase_rad`` at ``omega`` (its maximum there)."""
     s = math.sin(phase_rad)
     alpha = (1 - s) / (1 + s)
     t1 = 1.0 / (omega * math.sqrt(alpha))
     return t1, alpha * t1
-
-
-def discrete_plant(lin: dict, ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """The plant under a zero-order hold at ``ts``: x[k+1] = Ad x[k] + Bd u[k]."""
-    from scipy.linalg import expm
-
-    n = lin["A"].shape[0]
-    M = np.zeros((n + 1, n + 1))
-    M[:n, :n] = lin["A"]
-    M[:n, n] = lin["B"]
-    E = expm(M * ts)
-    return E[:n, :n], E[:n, n]
-
-
-def closed_loop(lin: dict, discrete: tuple[np.ndarray, np.ndarray], p: PodParams
-                ) -> np.ndarray:
-    """Eigenvalues (z) of plant + POD: y[k] = C x[k] + D u[k-1] (the measurement before the
-    new control, as the drivers take it), u[k] = POD(y[k]) at once."""
-    Ad, Bd = discrete
-    Ap, Bp, Cp, Dp = pod_state_space(p)
-    C, D = lin["C"], lin["D"]
-    n, m = Ad.shape[0], Ap.shape[0]
-    # state [x, u_prev, z]; u = Cp z + Dp (C x + D u_prev)
-    u_row = np.concatenate([Dp * C, [Dp * D], Cp])
-    y_row = np.concatenate([C, [D], np.zeros(m)])
-    M = np.zeros((n + 1 + m, n + 1 + m))
-    M[:n, :n] = Ad
-    M[:n] += np.outer(Bd, u_row)
-    M[n] = u_row
-    M[n + 1:, n + 1:] = Ap
-    M[n + 1:] += np.outer(Bp, y_row)
-    return np.linalg.eigvals(M)
-
-
-def spectral_radius(z: np.ndarray) -> float:
-    """The largest |z| but the angle reference's z = 1 (no infinite bus: the machines'
-    common angle is a pure integrator)."""
-    return float(np.max(np.abs(z[np.abs(z - 1.0) > 1e-6])))
 
 
 def _follow(z: np.ndarray, previous: complex, ts: float) -> complex:
@@ -139,7 +81,7 @@ def tune_pod(condition: str = "II", target: float = DEFAULT_TARGET, ts: float = 
     trace = []
     for k in GAINS:
         p = PodParams(k=sign * float(k), t_w=t_w, t1=t1, t2=t2, u_max=u_max, ts=ts)
-        z = closed_loop(lin, discrete, p)
+        z = closed_loop(lin, discrete, pod_state_space(p))
         mode = _follow(z, mode, ts)
         radius = spectral_radius(z)
         trace.append({"k": p.k, "damping_ratio": _damping(mode), "freq_hz": mode.imag
