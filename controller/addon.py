@@ -293,6 +293,16 @@ class AddonConfig:
 
 
 
+def addon_config(params: dict[str, Any]) -> AddonConfig:
+    """``AddonConfig`` from keyword parameters: an unknown name is a ValueError naming the
+    known ones (a study checks its overrides with it before any worker starts)."""
+    known = [f.name for f in fields(AddonConfig)]
+    unknown = sorted(set(params) - set(known))
+    if unknown:
+        raise ValueError(f"unknown add-on parameters {unknown}; known: {', '.join(known)}")
+    return AddonConfig(**params)
+
+
 def allocate_state(config: AddonConfig) -> AddonState:
     n = config.order
     nc = config.noise_order
@@ -334,7 +344,7 @@ class SelfTuningAddon:
     """
 
     def __init__(self, model: dict | None = None, **params: Any) -> None:
-        self.config = AddonConfig(**params)  # validated by AddonConfig at run time
+        self.config = addon_config(params)
         self._par = self.config.params()
         self._st = allocate_state(self.config)
         self._step = compiled(addon_step, self._par, self._st, 0.0, 0.0, 0.0, True)

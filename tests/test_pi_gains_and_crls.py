@@ -81,3 +81,10 @@ def test_law_modes_judge_the_mode_against_the_eigenvalues():
 def test_the_adaptive_study_flags(tmp_path, capsys):
     assert main(["study", "adaptive", "--settings", "pi,pi+zz", "--out", str(tmp_path)]) == 2
     assert "unknown settings ['pi+zz']" in capsys.readouterr().err
+    for study in ("adaptive", "table2"):
+        assert main(["study", study, "--st-params", '{"bogus": 1}', "--out",
+                     str(tmp_path)]) == 2
+        assert "unknown add-on parameters ['bogus']" in capsys.readouterr().err
+    assert main(["study", "adaptive", "--st-params", '{"order": 1}', "--out",
+                 str(tmp_path)]) == 2
+    assert "order must be an integer in [2, 16]" in capsys.readouterr().err

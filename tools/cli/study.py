@@ -73,10 +73,12 @@ def _add_table2(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_table2(args: argparse.Namespace) -> int:
+    from controller.addon import addon_config
     from tools.studies.table2 import table2
     from tools.studies.tune_pi import load_tuned_gains
 
     tuned = load_tuned_gains(args.tuned_gains) if args.tuned_gains else None
+    addon_config(args.st_params or {})  # a bad override fails before any worker starts
     out = writable_dir(args.out)
     result = table2(out, scenarios=args.runs.split(","), duration_s=args.duration, dt=args.dt,
                     tuned_gains=tuned, st_params=args.st_params, workers=args.workers,
@@ -237,6 +239,7 @@ def _add_adaptive(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_adaptive(args: argparse.Namespace) -> int:
+    from controller.addon import addon_config
     from tools.studies.adaptive import SETTINGS, AdaptiveStudy, reduced, run_study
 
     study = reduced() if args.quick else AdaptiveStudy()
@@ -250,6 +253,7 @@ def _run_adaptive(args: argparse.Namespace) -> int:
         study = dataclasses.replace(study, settings=tuple(s for s in SETTINGS
                                                           if s == "pi" or s in chosen))
     if args.st_params:
+        addon_config(args.st_params)  # a bad override fails before any worker starts
         study = dataclasses.replace(study, addon=tuple(sorted(args.st_params.items())))
     out = writable_dir(args.out)
     result = run_study(out, study, workers=args.workers, progress=not args.quiet,
