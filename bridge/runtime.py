@@ -21,6 +21,7 @@ import zenoh
 from bridge.clock import prepare_loop, realtime_setup
 from bridge.entities import legends
 from bridge.floor import last_floor
+from bridge.run_folder import recording_path, stats_path
 from bridge.session import SessionOptions, open_session
 from bridge.stats import MissCounter, OutputError, Timings, write_json
 from bridge.summary import print_summary, supervised, verdict
@@ -373,7 +374,7 @@ class PacedProcess(ABC, Generic[OptionsT]):
 
     @property
     def stats_path(self) -> Path:
-        return self.options.out / f"{self.role}-stats.json"
+        return stats_path(self.options.out, self.role)
 
     def run(self) -> int:
         """The whole run; the exit code (``guarded``)."""
@@ -388,7 +389,7 @@ class PacedProcess(ABC, Generic[OptionsT]):
         once-a-second writer."""
         o = self.options
         o.out.mkdir(parents=True, exist_ok=True)
-        self.telemetry = Telemetry(o.out / f"{self.role}.rrd", o.run_id, viewer=o.viewer,
+        self.telemetry = Telemetry(recording_path(o.out, self.role), o.run_id, viewer=o.viewer,
                                    names=self._legends())
         self.writer = ProgressWriter(self.telemetry, self._write_progress)
 

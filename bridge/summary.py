@@ -36,7 +36,7 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
-from bridge.floor import late_per_minute
+from bridge.floor import FLOOR_MEASURED_BY_KEY, late_per_minute
 from bridge.wire import SAMPLE_TIME_S, VALUE_LIMIT
 
 SUPERVISED_ENV = "UPFC_HIL_SUPERVISED"
@@ -105,7 +105,8 @@ class Verdict:
     problems: list[tuple[str, str]]
     timing_judged: bool
     timing_note: str = ""
-    """Why timing was not judged."""
+    """Why timing was not judged; where it was, what it was judged against when that is
+    worth saying (a short floor a first run measured)."""
     figures: dict = field(default_factory=dict)
     """What was judged, by process (rates per minute, counts, the floor's rate)."""
 
@@ -116,14 +117,18 @@ class Verdict:
     def headline(self) -> str:
         """The verdict's first line, above its problems."""
         head = self._count()
-        return head if self.timing_judged else f"{head}; timing not judged: {self.timing_note}"
+        if self.timing_judged:
+            return f"{head}; timing judged {self.timing_note}" if self.timing_note else head
+        return f"{head}; timing not judged: {self.timing_note}"
 
     def line(self) -> str:
         """The verdict in one line, problems and fixes included."""
         text = self._count()
         if self.problems:
             text += ": " + "; ".join(f"{what} -> {fix}" for what, fix in self.problems)
-        return text if self.timing_judged else f"{text} (timing not judged: {self.timing_note})"
+        if self.timing_judged:
+            return f"{text} (timing judged {self.timing_note})" if self.timing_note else text
+        return f"{text} (timing not judged: {self.timing_note})"
 
     def as_dict(self) -> dict:
         return {"healthy": self.healthy, "line": self.line(),
@@ -153,13 +158,18 @@ def verdict(stats: dict[str, dict], floor: dict | None,
     note = ""
     if not paced:
         note = "no stats" if not stats else "not a real-time run (lockstep)"
-    elif rate is None:
-        note = ("no platform floor recorded on this machine, make bench records it"
+    elif rate is None or floor is None:
+        note = ("no platform floor recorded on this machine, make bench records it (a "
+                "real-time upfc-hil run measures a short one first)"
                 if floor is None else "the recorded platform floor has no late wake-ups count")
     else:
         figures["floor_late_wakeups_per_minute"] = rate
         problems += _timing({role: stats[role] for role in paced}, rate, figures)
-    return Verdict(not problems, problems, not note, note, figures)
+        if floor.get(FLOOR_MEASURED_BY_KEY):
+            note = (f"against a {floor.get('seconds', 0):g} s platform floor "
+                    f"{floor[FLOOR_MEASURED_BY_KEY]} (make bench records a longer one)")
+        return Verdict(not problems, problems, True, note, figures)
+    return Verdict(not problems, problems, False, note, figures)
 
 
 def _exits(exit_codes: dict[str, int]) -> Problems:

@@ -9,7 +9,18 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
+from bridge.floor import FLOOR_FILE_ENV
+
 DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _platform_floor_in_a_temporary_file(tmp_path_factory) -> None:
+    """The processes the tests start read (and a first real-time run records,
+    bridge.floor.first_floor) this machine's platform floor in a temporary file, never in the
+    home folder's cache; a test of its own points FLOOR_FILE_ENV elsewhere."""
+    os.environ.setdefault(FLOOR_FILE_ENV, str(tmp_path_factory.mktemp("floor")
+                                              / "platform-floor.json"))
 
 
 @pytest.fixture(scope="session")

@@ -20,11 +20,12 @@ def test_bench_reports_percentiles_and_speedup():
 
 
 def test_platform_floor_counts_every_wakeup_of_the_bare_loop():
-    from tools.bench.suite import FLOOR_LATE_US, platform_floor
+    from bridge.floor import FLOOR_LATE_KEY
+    from tools.bench.floor import platform_floor
 
     floor = platform_floor(0.5, cpu=0)
     assert floor["wakeups"] == 500
-    assert 0 <= floor[f"late_over_{FLOOR_LATE_US:g}_us"] <= floor["wakeups"]
+    assert 0 <= floor[FLOOR_LATE_KEY] <= floor["wakeups"]
     late = floor["wake_late_us"]
     assert 0 <= late["p99_us"] <= late["p99.9_us"] <= late["max_us"]
     assert set(floor["steal_ms"]) >= {"cpu0"}

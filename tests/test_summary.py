@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from bridge.floor import FLOOR_FILE_ENV, floor_path, last_floor, record_floor
+from bridge.floor import FLOOR_FILE_ENV, first_floor, floor_path, last_floor, record_floor
+from bridge.run_folder import RUN_SUMMARY
 from bridge.summary import (
     SUPERVISED_ENV,
     duration_text,
@@ -24,7 +25,7 @@ from bridge.summary import (
     verdict,
 )
 from tools.cli import main
-from tools.drivers.pair import RUN_SUMMARY, LiveStatus, report
+from tools.drivers.pair import LiveStatus, report
 
 ROOT = Path(__file__).resolve().parents[1]
 FLOOR = {"cpu": 0, "seconds": 30.0, "period_s": 0.001, "wakeups": 30000, "late_over_500_us": 6,
@@ -229,6 +230,34 @@ def test_the_floor_is_kept_per_machine(floor_file, monkeypatch, tmp_path):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     assert floor_path() == (tmp_path / "cache" / "upfc-hil"
                             / f"platform-floor-{socket.gethostname()}.json")
+
+
+def test_a_first_run_measures_and_records_a_short_floor_that_its_verdict_names(floor_file):
+    measured: list[float] = []
+
+    def measure(seconds: float) -> dict:
+        measured.append(seconds)
+        return {**FLOOR, "seconds": seconds}
+
+    said: list[str] = []
+    assert first_floor(0.0, measure, said.append) is None and not measured  # 0: not
+    floor = first_floor(5.0, measure, said.append)
+    assert measured == [5.0] and "measuring one for 5 s" in said[0]
+    assert floor is not None and last_floor() is not None  # recorded for the next runs
+    assert first_floor(5.0, measure, said.append) == last_floor() and measured == [5.0]
+    judged = verdict(_stats(), floor)
+    assert judged.timing_judged and judged.healthy
+    assert "timing judged against a 5 s platform floor this machine's first run measured" \
+        in judged.headline()
+    assert "timing judged" not in verdict(_stats(), FLOOR).headline()  # make bench's
+
+
+def test_a_floor_that_cannot_be_recorded_still_serves_its_run(floor_file):
+    floor_file.parent.write_text("a file where the folder would be")  # mkdir fails, as root too
+    said: list[str] = []
+    floor = first_floor(2.0, lambda s: {**FLOOR, "seconds": s}, said.append)
+    assert "the floor holds for this run only" in said[-1] and last_floor() is None
+    assert floor is not None and verdict(_stats(), floor).timing_judged
 
 
 def test_the_summary_shows_the_figures_and_the_verdict():

@@ -19,17 +19,14 @@ from urllib.parse import quote
 
 import numpy as np
 
+from bridge.run_folder import ROLES, TRAJECTORY, Trajectory, read_trajectory, stats_path
 from bridge.stats import PERCENTILES
-from emulator import dynamics as dyn
 from tools.analysis.figures import pyplot
 
 REPORT_NAME = "report.md"
 TRAJECTORY_FIGURE = "report-trajectory.png"
 RUN_FIGURE = "report-run.png"
-ROLES = ("emulator", "controller")
-SISO_TRAJECTORY_WIDTH = 4
-"""time, u, y, y_ref: the SISO rig's measurement is [y, y_ref]."""
-LOOKED_FOR = ("emulator-stats.json", "controller-stats.json", "emulator-trajectory.npy",
+LOOKED_FOR = (*(stats_path(Path(), role).name for role in ROLES), TRAJECTORY,
               "run.csv", "run.json", "siso.json", "siso.png", "table2.md", "adaptive.md",
               "figures/*.png", "screenshot.png", "*.rrd")
 
@@ -108,18 +105,13 @@ def _read_csv(path: Path, required: Sequence[str]) -> dict[str, np.ndarray]:
     return {name: data[:, i] for i, name in enumerate(header)}
 
 
-def _read_trajectory(path: Path) -> np.ndarray:
-    """The emulator's trajectory: one row a step, (time, u, measurement...)."""
+def _read_trajectory(run_dir: Path) -> Trajectory:
+    """The emulator's trajectory by column name (``bridge.run_folder``)."""
     try:
-        data = np.load(path)
+        return read_trajectory(run_dir)
     except (OSError, ValueError, EOFError) as exc:
-        raise ReportError(f"{path}: not a numpy array file ({exc})") from None
-    if data.ndim != 2 or not (data.shape[1] == SISO_TRAJECTORY_WIDTH
-                              or data.shape[1] >= 2 + dyn.N_ALG):
-        raise ReportError(f"{path}: shape {data.shape} is neither the SISO rig's "
-                          f"(n, {SISO_TRAJECTORY_WIDTH}) nor the two-area plant's "
-                          f"(n, {2 + dyn.N_ALG}+)")
-    return data
+        raise ReportError(f"{run_dir / TRAJECTORY}: not a numpy array file of a run ({exc})"
+                          ) from None
 
 
 def _get(content: object, *keys: str) -> object:
@@ -265,17 +257,18 @@ def _rejected_table(stats: dict[str, dict]) -> str:
     return _table(("reason", *roles), rows)
 
 
-def _trajectory_figure(data: np.ndarray, path: Path, title: str) -> None:
+def _trajectory_figure(trajectory: Trajectory, path: Path, title: str) -> None:
     """Tie-line power (or the SISO output) and the add-on input u over plant time."""
     plt = pyplot()
-    t, u = data[:, 0], data[:, 1]
+    t, u = trajectory.column("t"), trajectory.column("u_applied")
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    if data.shape[1] == SISO_TRAJECTORY_WIDTH:
-        axes[0].plot(t, data[:, 3], "k--", lw=1, label="reference $y_{ref}$")
-        axes[0].plot(t, data[:, 2], lw=1, label="plant output $y$")
+    if "p78" not in trajectory.columns:
+        if "y_ref" in trajectory.columns:
+            axes[0].plot(t, trajectory.column("y_ref"), "k--", lw=1, label="reference $y_{ref}$")
+        axes[0].plot(t, trajectory.column("y"), lw=1, label="plant output $y$")
         axes[0].set_ylabel("plant output")
     else:
-        axes[0].plot(t, 100.0 * data[:, 2 + dyn.A_P78], lw=1, label="P78")
+        axes[0].plot(t, 100.0 * trajectory.column("p78"), lw=1, label="P78")
         axes[0].set_ylabel("tie-line power (MW)")
     axes[1].plot(t, u, lw=1, label="add-on input u")
     axes[1].set_ylabel("u")
@@ -289,9 +282,9 @@ def _trajectory_figure(data: np.ndarray, path: Path, title: str) -> None:
 
 
 def _realtime_section(run_dir: Path) -> list[str]:
-    stats = {r: _read_json(run_dir / f"{r}-stats.json") for r in ROLES
-             if (run_dir / f"{r}-stats.json").is_file()}
-    trajectory = run_dir / "emulator-trajectory.npy"
+    stats = {r: _read_json(stats_path(run_dir, r)) for r in ROLES
+             if stats_path(run_dir, r).is_file()}
+    trajectory = run_dir / TRAJECTORY
     if not stats and not trajectory.is_file():
         return []
     lockstep = bool(stats) and {s.get("mode") for s in stats.values()} == {"lockstep"}
@@ -325,13 +318,14 @@ def _realtime_section(run_dir: Path) -> list[str]:
     if not trajectory.is_file():
         blocks.append("No `emulator-trajectory.npy` in this folder.")
         return blocks
-    data = _read_trajectory(trajectory)
-    if data.shape[0] == 0:
+    named = _read_trajectory(run_dir)
+    if named.data.shape[0] == 0:
         blocks.append("`emulator-trajectory.npy` is empty: the plant never stepped.")
         return blocks
     scenario = _get(stats.get("emulator"), "scenario") or "emulator"
-    _trajectory_figure(data, run_dir / TRAJECTORY_FIGURE,
-                       f"{scenario}: plant output and add-on input ({data.shape[0]} steps)")
+    _trajectory_figure(named, run_dir / TRAJECTORY_FIGURE,
+                       f"{scenario}: plant output and add-on input ({named.data.shape[0]} "
+                       f"steps)")
     blocks.append(_image(run_dir, run_dir / TRAJECTORY_FIGURE,
                          "plant output and add-on input u over plant time"))
     return blocks

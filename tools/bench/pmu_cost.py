@@ -16,12 +16,14 @@ from typing import Any
 import numpy as np
 
 from bridge.c37118 import CMD_CFG2, CMD_ON, MIN_FRAME, TYPE_DATA, encode_command
+from bridge.floor import FLOOR_LATE_KEY
+from tools.bench.floor import RT_PRIORITY, platform_floor
 
 CLIENTS = 3
 RATE = 50
 TARGET_RATIO = 1.1
 """The issue's bound on p50 and p99 of the step compute time, with the PMU over without."""
-RT_FLAGS = ["--rt-priority", "80", "--mlock"]
+RT_FLAGS = ["--rt-priority", str(RT_PRIORITY), "--mlock"]
 
 
 def _client(port: int, until: float, result: dict) -> None:
@@ -68,7 +70,8 @@ def _client(port: int, until: float, result: dict) -> None:
 
 
 def _run(case: str, seconds: float, out: Path) -> dict:
-    from tools.drivers.pair import free_port, load_stats, run_pair
+    from bridge.run_folder import load_stats
+    from tools.drivers.pair import free_port, run_pair
 
     pmu: list[str] = []
     clients: list[dict] = []
@@ -106,10 +109,8 @@ def pmu_bench(seconds: float = 30.0, rounds: int = 4) -> dict:
     The ratios are of the medians over each case's runs; ``plain_spread`` (the largest over
     the smallest p50 and p99 among the runs without the PMU) is what the same setting varies
     by from run to run on this machine, the ratio's noise."""
-    from tools.bench.suite import FLOOR_LATE_US, platform_floor
-
     floor = platform_floor(seconds)
-    late = f"late_over_{FLOOR_LATE_US:g}_us"
+    late = FLOOR_LATE_KEY
     runs: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(rounds):

@@ -18,10 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from emulator import dynamics as dyn
+from bridge.run_folder import Trajectory, load_stats, read_trajectory
 from emulator.scenarios import builtin
 from tools.drivers.batch import simulate
-from tools.drivers.pair import load_stats, run_pair
+from tools.drivers.pair import run_pair
 
 _RT = ["--rt-priority", "80", "--mlock"]
 SETTINGS = {"default": ([], []), "rt": ([*_RT, "--cpu", "0"], [*_RT, "--cpu", "1"])}
@@ -46,21 +46,21 @@ def cpu_hogs(seconds: float):
             hog.wait()
 
 
-def _siso_figures(trajectory: np.ndarray, emulator: dict) -> dict:
-    y = trajectory[:, 2]
+def _siso_figures(trajectory: Trajectory, emulator: dict) -> dict:
+    y = trajectory.column("y")
     answers = emulator.get("answers", {})
     samples = max(1, emulator["steps"])
     answered = answers.get("answered", 0) / samples
     finite = bool(np.isfinite(y).all())
     bounded = finite and float(np.abs(y).max()) < 1.0
     return {"answered_share": answered, "max_abs_y": float(np.abs(y).max()) if finite else None,
-            "tracking_rms": float(np.sqrt(np.mean((y - trajectory[:, 3]) ** 2)))
+            "tracking_rms": float(np.sqrt(np.mean((y - trajectory.column("y_ref")) ** 2)))
             if finite else None,
             "holds": bool(bounded and answered >= ANSWERED_TARGET)}
 
 
-def _upfc_figures(trajectory: np.ndarray, duration: float, controller: str) -> dict:
-    p78 = 100.0 * trajectory[:, 2 + dyn.A_P78]
+def _upfc_figures(trajectory: Trajectory, duration: float, controller: str) -> dict:
+    p78 = 100.0 * trajectory.column("p78")
     batch = simulate(builtin("I-A"), controller, duration=duration).column("p78_mw")
     lo, hi = float(batch.min()), float(batch.max())
     widen = RANGE_MARGIN * (hi - lo) / 2
@@ -83,7 +83,7 @@ def stress_run(scenario: str, duration: float, setting: str, out: Path,
         return {"exit_code": code, "error": f"stats files missing: found {sorted(stats)}",
                 "holds": False}
     emulator, ctl = stats["emulator"], stats["controller"]
-    trajectory = np.load(out / "emulator-trajectory.npy")
+    trajectory = read_trajectory(out)
     figures: dict[str, Any] = {
         "exit_code": code, "steps": emulator["steps"], "steps_planned": emulator["steps_planned"],
         "overruns": emulator["deadline"]["misses"],

@@ -4,6 +4,7 @@ take (each defined once), and the rebuilding of a child process's argv from pars
 import argparse
 import dataclasses
 import json
+import math
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path
@@ -13,13 +14,27 @@ from bridge.session import DEFAULT_PORT, SessionOptions, add_session_arguments
 from bridge.wire import ADDON_VARIANTS, SAMPLE_TIME_S, WITHOUT_ADDON
 
 
-def positive_float(text: str) -> float:
+def _finite_float(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0.0 or value == float("inf"):
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    value = _finite_float(text)
+    if not value > 0.0:
         raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text}")
+    return value
+
+
+def non_negative_float(text: str) -> float:
+    value = _finite_float(text)
+    if value < 0.0:
+        raise argparse.ArgumentTypeError(f"must be zero or a positive finite number, got {text}")
     return value
 
 

@@ -20,13 +20,17 @@ from tools.cli.arguments import (
     add_realtime_arguments,
     controller_setting,
     forward,
+    non_negative_float,
     positive_float,
     setting_and_law,
     writable_dir,
 )
 
 HELP = "emulator and controller as two supervised processes"
-_SET_BY_RUN = ("scenario", "duration", "out", "mode", "controller", "viewer", "secure", "law")
+FIRST_FLOOR_S = 5.0
+"""How long a first real-time run on a machine measures the platform floor for."""
+_SET_BY_RUN = ("scenario", "duration", "out", "mode", "controller", "viewer", "secure", "law",
+               "floor_seconds")
 """Flags of ``run`` that ``tools.drivers.pair`` or ``child_flags`` give each child itself."""
 
 
@@ -35,6 +39,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=positive_float, default=30.0)
     parser.add_argument("--out", type=Path, default=Path("runs/rt"))
     parser.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime")
+    parser.add_argument("--floor-seconds", type=non_negative_float, default=FIRST_FLOOR_S,
+                        metavar="S",
+                        help="on a machine with no platform floor recorded, a real-time run "
+                             "first measures one this long so that its verdict judges timing "
+                             f"(default {FIRST_FLOOR_S:g}; 0: not; make bench records a "
+                             "longer one)")
     add_realtime_arguments(parser, per_process=False)
     parser.add_argument("--controller", type=controller_setting, default="pi+st",
                         metavar="pi+st|pi+st-frozen|pi+st-fixed|pi+st-spec|pi+LAW|pi",
@@ -105,8 +115,14 @@ def free_udp_ports(n: int) -> list[int]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from bridge.floor import first_floor
+    from tools.bench.floor import platform_floor
     from tools.drivers.pair import run_pair
 
+    floor = None
+    if args.mode == "realtime":
+        floor = first_floor(args.floor_seconds, platform_floor,
+                            lambda text: print(f"run: {text}", flush=True))
     viewer = args.viewer
     if args.spawn:
         from tools.recordings.view import spawn_viewer
@@ -115,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
     emulator, controller = child_flags(args, viewer)
     return run_pair(args.scenario, args.duration, writable_dir(args.out), args.mode,
                     emulator, controller, scheme="tls" if args.tls_dir else "tcp",
-                    authentication=authentication(args))
+                    authentication=authentication(args), floor=floor)
 
 
 def authentication(args: argparse.Namespace) -> str:

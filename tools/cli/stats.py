@@ -19,12 +19,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from bridge.floor import last_floor
+    from bridge.run_folder import ROLES, load_run_summary, load_stats, stats_path
     from bridge.summary import print_summary, verdict
-    from tools.drivers.pair import load_run_summary, load_stats
 
     stats = load_stats(args.dir)
     if not stats:
-        raise ValueError(f"no emulator-stats.json or controller-stats.json in {args.dir}")
+        raise ValueError(f"no {' or '.join(stats_path(Path(), r).name for r in ROLES)} in "
+                         f"{args.dir}")
     recorded = load_run_summary(args.dir)
     if recorded is not None and recorded.get("run_id") in {s.get("run_id")
                                                            for s in stats.values()}:

@@ -22,7 +22,6 @@ link but the controller's, and access control allows only the controller to put 
 ``"given"``: the caller's credentials (flags or environment); ``"none"``: unauthenticated.
 """
 
-import json
 import os
 import random
 import shutil
@@ -38,8 +37,9 @@ from pathlib import Path
 from typing import TextIO
 
 from bridge.floor import last_floor
+from bridge.run_folder import ROLES, load_stats, log_path, write_run_summary
 from bridge.security import ENV_CREDENTIALS, ephemeral_credentials
-from bridge.stats import OutputError, write_json
+from bridge.stats import OutputError
 from bridge.summary import SUPERVISED_ENV, print_summary, status_line, verdict
 
 GRACE_S = 10.0
@@ -49,8 +49,6 @@ on a busy host a controller took more than the standalone default of 20 s to loa
 kernels, and the emulator gave up on it. A child that dies is seen by the supervisor anyway."""
 LIVE_EVERY_S = 1.0
 """How often the status line is rewritten (the stats files change about once a second)."""
-ROLES = ("emulator", "controller")
-RUN_SUMMARY = "run-summary.json"
 
 
 PORT_TRIES = 200
@@ -146,9 +144,11 @@ def _authentication(how: str) -> Iterator[tuple[list[str], dict[str, str]]]:
 def run_pair(scenario: str, duration: float, out: Path, mode: str = "realtime",
              extra_emulator: list[str] | None = None,
              extra_controller: list[str] | None = None, quiet: bool = False,
-             scheme: str = "tcp", authentication: str = "run") -> int:
+             scheme: str = "tcp", authentication: str = "run", floor: dict | None = None
+             ) -> int:
     """Start, supervise and stop both processes; returns 0 when both ended cleanly (whatever
-    the verdict on the run).
+    the verdict on the run). The verdict judges timing against ``floor`` (default: this
+    machine's recorded one, ``bridge.floor.last_floor``).
 
     ``quiet`` sends the children's output to ``emulator.log`` and ``controller.log`` in
     ``out`` and prints nothing (for benchmarks that print JSON). ``authentication``: the
@@ -156,19 +156,19 @@ def run_pair(scenario: str, duration: float, out: Path, mode: str = "realtime",
     with _authentication(authentication) as (secure, secrets_env):
         return _supervise(scenario, duration, out, mode, [*(extra_emulator or []), *secure],
                           [*(extra_controller or []), *secure], quiet, scheme,
-                          {**os.environ, **secrets_env, SUPERVISED_ENV: "1"})
+                          {**os.environ, **secrets_env, SUPERVISED_ENV: "1"}, floor)
 
 
 def _supervise(scenario: str, duration: float, out: Path, mode: str, extra_emulator: list[str],
                extra_controller: list[str], quiet: bool, scheme: str,
-               env: dict[str, str]) -> int:
+               env: dict[str, str], floor: dict | None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     run_id = uuid.uuid4().hex[:12]
     wait = ["--wait-peer", f"{WAIT_PEER_S:g}"]  # before the extra flags: a given one wins
     emulator_cmd, controller_cmd = child_commands(
         scenario, duration, out, mode, run_id, free_port(), [*wait, *extra_emulator],
         [*wait, *extra_controller], scheme)
-    logs = {role: (out / f"{role}.log").open("w") if quiet else None for role in ROLES}
+    logs = {role: log_path(out, role).open("w") if quiet else None for role in ROLES}
     procs = {"emulator": subprocess.Popen(emulator_cmd, stdout=logs["emulator"],
                                           stderr=subprocess.STDOUT if quiet else None,
                                           env=env),
@@ -215,7 +215,7 @@ def _supervise(scenario: str, duration: float, out: Path, mode: str, extra_emula
     for name, code in exits.items():
         if code not in (0, -signal.SIGINT):
             print(f"run: {name} exited with code {code}", file=sys.stderr)
-    report(out, run_id, exits, quiet)
+    report(out, run_id, exits, quiet, floor)
     if stopping["signal"]:
         print(f"run: stopped by {stopping['signal']}")
     return 0 if all(c == 0 for c in exits.values()) else 1
@@ -243,14 +243,7 @@ class LiveStatus:
         if self._stream is None or now < self._next:
             return
         self._next = now + LIVE_EVERY_S
-        stats = {}
-        for role in ROLES:
-            try:
-                found = json.loads((self._out / f"{role}-stats.json").read_text())
-            except (OSError, ValueError):
-                continue
-            if isinstance(found, dict) and found.get("run_id") == self._run_id:
-                stats[role] = found
+        stats = load_stats(self._out, self._run_id)
         if "emulator" not in stats:
             return
         width = shutil.get_terminal_size().columns - 1  # no wrap: \r rewrites one line
@@ -266,36 +259,15 @@ class LiveStatus:
             self._shown = False
 
 
-def load_stats(out: Path, run_id: str | None = None) -> dict[str, dict]:
-    """The run folder's stats files by role; given ``run_id``, only that run's (a file an
-    earlier run left in the same folder is not this run's)."""
-    stats = {}
-    for role in ROLES:
-        path = out / f"{role}-stats.json"
-        if path.exists():
-            found = json.loads(path.read_text())
-            if run_id is None or found.get("run_id") == run_id:
-                stats[role] = found
-    return stats
-
-
-def load_run_summary(out: Path) -> dict | None:
-    """The folder's ``run-summary.json`` (the supervisor's verdict), or None."""
-    try:
-        recorded = json.loads((out / RUN_SUMMARY).read_text())
-    except (OSError, ValueError):
-        return None
-    return recorded if isinstance(recorded, dict) else None
-
-
-def report(out: Path, run_id: str, codes: dict[str, int], quiet: bool) -> None:
-    """The verdict on the run (its stats, this machine's floor, the exit codes) into
+def report(out: Path, run_id: str, codes: dict[str, int], quiet: bool,
+           floor: dict | None = None) -> None:
+    """The verdict on the run (its stats, ``floor`` or this machine's, the exit codes) into
     ``run-summary.json`` and, unless ``quiet``, the summary printed."""
     stats = load_stats(out, run_id)
-    floor = last_floor()
+    floor = floor if floor is not None else last_floor()
     judged = verdict(stats, floor, exit_codes=codes)
     try:
-        write_json(out / RUN_SUMMARY, {"run_id": run_id, "verdict": judged.as_dict(),
+        write_run_summary(out, {"run_id": run_id, "verdict": judged.as_dict(),
                                        "floor": floor, "exit_codes": codes})
     except OutputError as exc:
         print(f"run: {exc}", file=sys.stderr)
