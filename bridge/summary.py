@@ -435,14 +435,20 @@ def timing_table(stats: dict[str, dict]) -> Table | None:
     return table if table.row_count else None
 
 
-def print_summary(stats: dict[str, dict], judged: Verdict, file: IO[str] | None = None) -> None:
-    """The summary (counters, timing), then the verdict with each problem's fix."""
+def print_summary(stats: dict[str, dict], judged: Verdict, file: IO[str] | None = None,
+                  story: list[str] | None = None) -> None:
+    """The summary (counters, timing, what the add-on did: ``story``'s lines), then the
+    verdict with each problem's fix."""
     console = Console(file=file, highlight=False)
     tables = [counters_table(stats), timing_table(stats)] if stats else []
     for table in tables:
         if table is not None:
             console.print(table)
             console.print()
+    if story:
+        for line in story:
+            console.print(Text(line))
+        console.print()
     console.print(Text(f"verdict: {judged.headline()}",
                        style="bold green" if judged.healthy else "bold red"))
     if judged.problems:

@@ -353,7 +353,7 @@ def test_stats_command_prints_the_summary_and_the_verdict(tmp_path):
     done = _stats_command(str(tmp_path), "--json")
     assert done.returncode == 0, done.stderr
     printed = json.loads(done.stdout)
-    assert set(printed) == {"emulator", "controller", "verdict"}
+    assert set(printed) == {"emulator", "controller", "verdict", "addon"}
     assert printed["verdict"]["timing_judged"] and not printed["verdict"]["healthy"]
 
 

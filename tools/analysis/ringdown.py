@@ -42,6 +42,15 @@ from typing import Any
 
 import numpy as np
 
+INTER_AREA_BAND_HZ = (0.3, 0.7)
+"""Where the inter-area mode lies in every condition and setting (paper: 0.43-0.58 Hz; the
+linearised plant's, open loop and closed with each law: 0.40-0.55 Hz). 0.2-0.8 Hz let in the
+transient a saturated add-on leaves in the window: II-C under pi+st fitted a 0.76 Hz, 29 %
+component with more energy than the inter-area mode (0.457 Hz, 13.3 %; the closed loop's
+eigenvalue 0.444 Hz, 14.2 %), which no eigenvalue of the closed loop has."""
+WINDOW_DELAY_S = 0.5
+"""A study's analysis window opens this long after the disturbance is over (a fault
+cleared)."""
 MIN_SAMPLES = 20
 """Fewest samples a window may hold: a handful of samples cannot separate modes from noise."""
 UNIFORM_TOLERANCE = 1e-3

@@ -21,6 +21,7 @@ def run(args: argparse.Namespace) -> int:
     from bridge.floor import last_floor
     from bridge.run_folder import ROLES, load_run_summary, load_stats, stats_path
     from bridge.summary import print_summary, verdict
+    from tools.analysis.run_story import folder_story
 
     stats = load_stats(args.dir)
     if not stats:
@@ -32,8 +33,10 @@ def run(args: argparse.Namespace) -> int:
         judged = verdict(stats, recorded.get("floor"), exit_codes=recorded.get("exit_codes"))
     else:
         judged = verdict(stats, last_floor())
+    story = folder_story(args.dir, stats)
     if args.json:
-        print(json.dumps({**stats, "verdict": judged.as_dict()}, indent=2))
+        print(json.dumps({**stats, "verdict": judged.as_dict(),
+                          "addon": None if story is None else story.as_dict()}, indent=2))
     else:
-        print_summary(stats, judged)
+        print_summary(stats, judged, story=None if story is None else story.lines())
     return 0

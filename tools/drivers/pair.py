@@ -41,6 +41,7 @@ from bridge.run_folder import ROLES, load_stats, log_path, write_run_summary
 from bridge.security import ENV_CREDENTIALS, ephemeral_credentials
 from bridge.stats import OutputError
 from bridge.summary import SUPERVISED_ENV, print_summary, status_line, verdict
+from tools.analysis.run_story import folder_story
 
 GRACE_S = 10.0
 WAIT_PEER_S = 120.0
@@ -266,13 +267,15 @@ def report(out: Path, run_id: str, codes: dict[str, int], quiet: bool,
     stats = load_stats(out, run_id)
     floor = floor if floor is not None else last_floor()
     judged = verdict(stats, floor, exit_codes=codes)
+    story = folder_story(out, stats)
     try:
         write_run_summary(out, {"run_id": run_id, "verdict": judged.as_dict(),
-                                       "floor": floor, "exit_codes": codes})
+                                "floor": floor, "exit_codes": codes,
+                                "addon": None if story is None else story.as_dict()})
     except OutputError as exc:
         print(f"run: {exc}", file=sys.stderr)
     if quiet:
         return
     if not stats:
         print(f"run: no stats files in {out}")
-    print_summary(stats, judged)
+    print_summary(stats, judged, story=None if story is None else story.lines())

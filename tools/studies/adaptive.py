@@ -50,11 +50,10 @@ from emulator.power_flow import PowerFlowError
 from emulator.scenarios import DISTURBANCES, Event, disturbance_event, parse_scenario
 from emulator.two_area import Condition, TwoAreaPlant
 from tools.analysis.figures import pyplot
-from tools.analysis.ringdown import RingdownError, analyse, dominant_mode
+from tools.analysis.ringdown import INTER_AREA_BAND_HZ, RingdownError, analyse, dominant_mode
 from tools.drivers.batch import SATURATED
 from tools.drivers.stepping import Recorder, advance, study_addon
 from tools.studies.engine import Engine
-from tools.studies.runs import INTER_AREA_BAND_HZ
 
 SETTINGS = ("pi", "pi+st-fixed", "pi+st-spec", "pi+st-frozen", "pi+st", "pi+st-warm", "oracle",
             "pi+pod")

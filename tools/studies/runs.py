@@ -21,19 +21,15 @@ from tools.analysis.closed_loop import (
     linearise,
     spectral_radius,
 )
-from tools.analysis.ringdown import RingdownError, analyse, dominant_mode
+from tools.analysis.ringdown import (
+    INTER_AREA_BAND_HZ,
+    WINDOW_DELAY_S,
+    RingdownError,
+    analyse,
+    dominant_mode,
+)
 from tools.drivers.batch import SimulationResult, make_plant, simulate, write_outputs
 from tools.studies.engine import run_on_engine
-
-INTER_AREA_BAND_HZ = (0.3, 0.7)
-"""Where the inter-area mode lies in every condition and setting (paper: 0.43-0.58 Hz; the
-linearised plant's, open loop and closed with each law: 0.40-0.55 Hz). 0.2-0.8 Hz let in the
-transient a saturated add-on leaves in the window: II-C under pi+st fitted a 0.76 Hz, 29 %
-component with more energy than the inter-area mode (0.457 Hz, 13.3 %; the closed loop's
-eigenvalue 0.444 Hz, 14.2 %), which no eigenvalue of the closed loop has."""
-WINDOW_DELAY_S = 0.5
-"""The analysis window opens this long after the last event ends (fault cleared)."""
-
 
 DEFAULT_DURATION_S = 20.0
 ORDER_MARGIN = 0.001

@@ -28,12 +28,11 @@ from emulator.ambient import Ambient
 from emulator.power_flow import PowerFlowError
 from emulator.scenarios import disturbance_event
 from emulator.two_area import Condition, TwoAreaPlant
-from tools.analysis.ringdown import RingdownError, analyse, dominant_mode
+from tools.analysis.ringdown import INTER_AREA_BAND_HZ, RingdownError, analyse, dominant_mode
 from tools.drivers.batch import SATURATED
 from tools.drivers.stepping import Recorder, advance, study_addon
 from tools.studies.adaptive import window_rms
 from tools.studies.engine import Engine, package_version, warm_kernels
-from tools.studies.runs import INTER_AREA_BAND_HZ
 from tools.studies.sweep_spec import AXES, SweepPoint, SweepSpec, case_key, points
 
 FIGURE_COLUMNS = ("status", "reason", "freq_hz", "damping_ratio", "snr_db", "p78_rms_mw",
