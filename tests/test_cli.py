@@ -108,3 +108,11 @@ def test_free_ports_lie_outside_the_ephemeral_range(kind):
         assert not low <= port <= high
         with socket.socket(socket.AF_INET, kind) as sock:
             sock.bind(("127.0.0.1", port))
+
+
+def test_the_pair_holds_blas_to_one_thread_unless_the_user_chose():
+    from tools.drivers.pair import BLAS_THREAD_VARIABLES, single_threaded_blas
+
+    env = single_threaded_blas({"PATH": "/bin", "OMP_NUM_THREADS": "2"})
+    assert env["PATH"] == "/bin" and env["OMP_NUM_THREADS"] == "2"  # the user's choice stays
+    assert all(env[name] == "1" for name in BLAS_THREAD_VARIABLES if name != "OMP_NUM_THREADS")

@@ -31,7 +31,7 @@ import subprocess
 import sys
 import time
 import uuid
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TextIO
@@ -49,6 +49,9 @@ WAIT_PEER_S = 120.0
 on a busy host a controller took more than the standalone default of 20 s to load its
 kernels, and the emulator gave up on it. A child that dies is seen by the supervisor anyway."""
 LIVE_EVERY_S = 1.0
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+"""What numpy's BLAS reads for its thread count when it loads (OpenBLAS here, OpenMP or MKL
+in other builds)."""
 """How often the status line is rewritten (the stats files change about once a second)."""
 
 
@@ -142,6 +145,13 @@ def _authentication(how: str) -> Iterator[tuple[list[str], dict[str, str]]]:
             yield ["--secure"], {ENV_CREDENTIALS: str(path)}
 
 
+def single_threaded_blas(environ: Mapping[str, str]) -> dict[str, str]:
+    """``environ`` with numpy's BLAS held to one thread where the caller did not choose: two
+    paced processes on a small host must not each start a BLAS thread per core that spins
+    after a matrix call (docs/MEASUREMENTS.md, "BLAS threads in the pair")."""
+    return {**{name: "1" for name in BLAS_THREAD_VARIABLES}, **environ}
+
+
 def run_pair(scenario: str, duration: float, out: Path, mode: str = "realtime",
              extra_emulator: list[str] | None = None,
              extra_controller: list[str] | None = None, quiet: bool = False,
@@ -157,7 +167,8 @@ def run_pair(scenario: str, duration: float, out: Path, mode: str = "realtime",
     with _authentication(authentication) as (secure, secrets_env):
         return _supervise(scenario, duration, out, mode, [*(extra_emulator or []), *secure],
                           [*(extra_controller or []), *secure], quiet, scheme,
-                          {**os.environ, **secrets_env, SUPERVISED_ENV: "1"}, floor)
+                          {**single_threaded_blas(os.environ), **secrets_env,
+                           SUPERVISED_ENV: "1"}, floor)
 
 
 def _supervise(scenario: str, duration: float, out: Path, mode: str, extra_emulator: list[str],
