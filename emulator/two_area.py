@@ -13,7 +13,8 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from bridge.records import make_record, make_records
-from bridge.wire import ADDON_VARIANTS, WITHOUT_ADDON
+from bridge.settings import PLANT_WITH_ADDON, parse_setting
+from bridge.wire import WITHOUT_ADDON
 from emulator import dynamics as dyn
 from emulator.ambient import Ambient, AmbientSource, perturbed_network
 from emulator.faults import fault_admittance, zero_sequence_impedance
@@ -34,7 +35,7 @@ PAPER_INERTIA_S = {"G1": 6.5, "G2": 6.5, "G3": 6.15, "G4": 6.15}
 LOAD_MODELS = ("impedance", "current-p")
 """impedance: constant impedance (the paper); current-p: the textbook's constant-current P
 with constant-impedance Q."""
-SETTINGS = (*WITHOUT_ADDON, "pi+st")
+SETTINGS = (*WITHOUT_ADDON, PLANT_WITH_ADDON)
 """none: no UPFC control action (the series converter held at its initial injection, the
 shunt converter's m_sh at its operating point; only its DC-link loop runs, which the
 capacitor needs); pi: the Fig. 2 PI controls with Table IV's gains; pi-soft: the same loops
@@ -44,8 +45,8 @@ by the driver, which feeds u)."""
 
 def plant_setting(setting: str) -> str:
     """The plant's own setting for a run's: every add-on variant (bridge.wire.ADDON_VARIANTS)
-    and every law as the add-on of pi (``pi+LAW``) is pi+st to the plant."""
-    return "pi+st" if setting in ADDON_VARIANTS or setting.startswith("pi+") else setting
+    and every law as the add-on of pi (``pi+LAW``) is pi+st to the plant (``bridge.settings``)."""
+    return parse_setting(setting).plant
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,8 @@ from pathlib import Path
 
 from bridge.security import add_security_arguments
 from bridge.session import DEFAULT_PORT, SessionOptions, add_session_arguments
-from bridge.wire import ADDON_VARIANTS, SAMPLE_TIME_S, WITHOUT_ADDON
+from bridge.settings import parse_setting
+from bridge.wire import SAMPLE_TIME_S
 
 
 def _finite_float(text: str) -> float:
@@ -156,10 +157,11 @@ def add_udp_arguments(command: argparse.ArgumentParser, role: str) -> None:
 def setting_and_law(controller: str, law: str | None) -> tuple[str, str | None]:
     """``--controller pi+LAW`` (LAW not an add-on) is ``--controller pi --law LAW``; a law
     is the add-on of ``pi`` only."""
-    if controller.startswith("pi+") and controller not in ADDON_VARIANTS:
-        if law is not None and law != controller[3:]:
+    named = parse_setting(controller, warm=False).law
+    if named is not None:
+        if law is not None and law != named:
             raise ValueError(f"--controller {controller} and --law {law} name two laws")
-        return "pi", controller[3:]
+        return "pi", named
     if law is not None and controller != "pi":
         raise ValueError(f"--law runs as the add-on of --controller pi (or pi+LAW), not of "
                          f"--controller {controller}")
@@ -167,11 +169,12 @@ def setting_and_law(controller: str, law: str | None) -> tuple[str, str | None]:
 
 
 def controller_setting(text: str) -> str:
-    """An argparse type: none, pi, an add-on variant, or pi+LAW."""
-    if text in (*WITHOUT_ADDON, *ADDON_VARIANTS) or (text.startswith("pi+") and len(text) > 3):
-        return text
-    raise argparse.ArgumentTypeError(
-        f"{text!r}: use {', '.join(WITHOUT_ADDON)}, {', '.join(ADDON_VARIANTS)} or pi+LAW")
+    """An argparse type: none, pi, pi-soft, an add-on variant, or pi+LAW
+    (``bridge.settings``)."""
+    try:
+        return parse_setting(text, warm=False).name
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def add_ambient_arguments(command: argparse.ArgumentParser) -> None:
