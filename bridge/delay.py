@@ -55,6 +55,11 @@ class DelayLine:
             item = self._pending.popleft()[1]
         return item
 
+    @property
+    def next_due(self) -> int | None:
+        """The step the oldest item in flight arrives at (None: nothing in flight)."""
+        return self._pending[0][0] if self._pending else None
+
     def held(self, step: int, before: object):
         """The newest item arrived by ``step``, held until the next one; ``before`` until the
         first arrives (what the receiver had seen before the run)."""

@@ -37,7 +37,7 @@ from rich.table import Table
 from rich.text import Text
 
 from bridge.floor import late_per_minute
-from bridge.wire import SAMPLE_TIME_S, VALUE_LIMIT
+from bridge.wire import VALUE_LIMIT, steps_per_sample
 
 SUPERVISED_ENV = "UPFC_HIL_SUPERVISED"
 FLOOR_FACTOR = 3.0
@@ -252,7 +252,7 @@ def _answers(stats: dict[str, dict]) -> dict[str, tuple[int, int]]:
     if emulator is not None:
         steps, dt = emulator.get("steps"), emulator.get("dt_s")
         if isinstance(steps, int) and _positive(dt):
-            every = max(1, round(SAMPLE_TIME_S / dt))
+            every = steps_per_sample(dt)
             samples = -(-steps // every)  # a sample at every k % every == 0
     elif controller is not None:
         samples = controller.get("cycles")

@@ -42,6 +42,12 @@ SAMPLE_TIME_S = 0.02
 """The controller's sample time Ts (the paper's 20 ms): the period of the measurements flagged
 FLAG_SAMPLE, and the unit of the plant's watchdog and lockstep."""
 
+
+def steps_per_sample(dt: float) -> int:
+    """Plant steps of ``dt`` in one sample: a sample is taken at every step k with
+    k % steps_per_sample(dt) == 0 (every step when a step is a sample or longer)."""
+    return max(1, round(SAMPLE_TIME_S / dt))
+
 FLAG_SAMPLE = 1
 """Measurement flag: taken at a controller sample instant (the one the plant waits on)."""
 

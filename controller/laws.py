@@ -72,6 +72,34 @@ class Law(Protocol):
     def reset(self) -> None: ...
 
 
+@runtime_checkable
+class Addon(Law, Protocol):
+    """A law as the drivers run it (the self-tuning add-ons, a ``GuardedLaw``): with the
+    figures they record at each sample (NaN where it has none) and its counters for the
+    run's summary."""
+
+    @property
+    def status_code(self) -> int: ...
+
+    @property
+    def alpha(self) -> float: ...
+
+    @property
+    def mode(self) -> tuple[float, float]: ...
+
+    @property
+    def validity(self) -> tuple[float, float]: ...
+
+    @property
+    def theta(self) -> np.ndarray: ...
+
+    @property
+    def theta_names(self) -> list[str]: ...
+
+    @property
+    def counters(self) -> dict[str, Any]: ...
+
+
 def _self_tuning(**params: Any) -> Law:
     from controller.addon import SelfTuningAddon
 

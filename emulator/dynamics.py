@@ -466,16 +466,38 @@ def rk4_step(x: np.ndarray, dt: float, params: np.ndarray, Zc: np.ndarray, tie: 
         x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
+REC_ALG, REC_STATE, REC_STATE_DIFF, REC_START_TIME = range(4)
+"""What a recorded column holds (a row of a recording's columns: kind, i, j): ``alg_start[i]``
+(an algebraic output at the step's start), ``x[i]`` or ``x[i] - x[j]`` at its end, the step's
+start time as its end time less dt."""
+
+
 @njit(cache=True, nogil=True)
-def rk4_run(n: int, x: np.ndarray, dt: float, params: np.ndarray, Zc: np.ndarray,
+def record_step(columns: np.ndarray, alg_start: np.ndarray, x: np.ndarray, t_end: float,
+                dt: float, out: np.ndarray, row: int) -> None:
+    """One step's recording into out[row, :len(columns)] (``columns``: (kind, i, j) rows)."""
+    for c in range(columns.shape[0]):
+        kind = columns[c, 0]
+        if kind == REC_ALG:
+            out[row, c] = alg_start[columns[c, 1]]
+        elif kind == REC_STATE:
+            out[row, c] = x[columns[c, 1]]
+        elif kind == REC_STATE_DIFF:
+            out[row, c] = x[columns[c, 1]] - x[columns[c, 2]]
+        else:
+            out[row, c] = t_end - dt
+
+
+@njit(cache=True, nogil=True)
+def rk4_run(n: int, x: np.ndarray, dt: float, t: float, params: np.ndarray, Zc: np.ndarray,
             tie: np.ndarray, u: float, work: np.ndarray, cwork: np.ndarray, v_bus: np.ndarray,
             setting: np.ndarray, alg: np.ndarray, alg_start: np.ndarray, out: np.ndarray,
-            at: int, angle_rows: np.ndarray) -> None:
-    """``n`` calls of ``rk4_step`` in one (a batch driver's stretch without events or ambient
-    updates), recording each step's start-of-step P78 and add-on input and the rotor angle
-    of ``angle_rows[0]`` less that of ``angle_rows[1]`` at its end into out[at + k]."""
+            at: int, columns: np.ndarray) -> float:
+    """``n`` calls of ``rk4_step`` from time ``t`` in one (a batch driver's stretch without
+    events or ambient updates), recording each step's ``columns`` (``record_step``) into
+    out[at + k]; returns the time at the end, summed step by step as the plant's clock is."""
     for k in range(n):
         rk4_step(x, dt, params, Zc, tie, u, work, cwork, v_bus, setting, alg, alg_start)
-        out[at + k, 0] = alg_start[A_P78]
-        out[at + k, 1] = alg_start[A_U]
-        out[at + k, 2] = x[angle_rows[0]] - x[angle_rows[1]]
+        t += dt
+        record_step(columns, alg_start, x, t, dt, out, at + k)
+    return t

@@ -1,13 +1,16 @@
-"""The plant interface every driver (batch, lockstep, real time) uses.
+"""The plant interface every driver uses: the one closed loop (``tools.drivers.stepping``:
+batch, the studies, the bench) and the emulator process (lockstep, real time).
 
 A plant holds its input ``u`` (zero-order hold over a step), advances by one step of ``dt``
-with ``step()`` (applying its scheduled events at their plant times), reports its present
-measurement vector, named by ``measurement_names``, and the controller's inputs at the present
-instant (``controller_inputs()``: the plant computes them, so batch runs and the processes
-feed the controller the same numbers). ``TwoAreaPlant`` and ``SisoRig`` (the SISO test plant
-with its reference) implement it.
+with ``step()`` (applying its scheduled events at their plant times), or by ``n`` of them with
+``run()``, bit for bit the same steps, recording chosen columns of each (``recording()`` names
+them), reports its present measurement vector, named by ``measurement_names``, and the
+controller's inputs at the present instant (``controller_inputs()``: the plant computes them,
+so batch runs and the processes feed the controller the same numbers). ``TwoAreaPlant`` and
+``SisoRig`` (the SISO test plant with its reference) implement it.
 """
 
+from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -16,15 +19,28 @@ import numpy as np
 @runtime_checkable
 class Plant(Protocol):
     dt: float
-    time: float
     u: float
-    measurement_names: tuple[str, ...]
+
+    @property
+    def time(self) -> float:
+        """Plant time (s): the steps taken since ``reset``, summed."""
+
+    @property
+    def measurement_names(self) -> tuple[str, ...]: ...
 
     def reset(self) -> None:
         """Back to the initial operating point at time 0 with u = 0."""
 
     def step(self) -> None:
         """Advance one dt under the held u."""
+
+    def recording(self, names: Sequence[str]) -> np.ndarray:
+        """The columns ``run`` records for ``names`` (which names a plant knows is its own)."""
+
+    def run(self, n: int, out: np.ndarray, at: int = 0, columns: np.ndarray | None = None
+            ) -> None:
+        """``n`` steps as ``step`` takes them under the held u, each one's ``columns``
+        (``recording``; None: the plant's default) recorded into out[at + k]."""
 
     def measurement(self) -> np.ndarray:
         """The measurement vector at the present time (a new array)."""

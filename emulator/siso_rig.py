@@ -5,6 +5,8 @@ Plant (21), equation noise e ~ N(0, noise_std^2) drawn once per run from ``seed`
 process build it the same way, so their runs are the same run.
 """
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from bridge.wire import SAMPLE_TIME_S
@@ -48,6 +50,20 @@ class SisoRig:
 
     def step(self) -> None:
         self.plant.step()
+
+    def recording(self, names: Sequence[str]) -> np.ndarray:
+        """The measurement entries ``run`` records for ``names`` (of ``measurement_names``)."""
+        return np.array([self.measurement_names.index(name) for name in names], dtype=np.int64)
+
+    def run(self, n: int, out: np.ndarray, at: int = 0, columns: np.ndarray | None = None
+            ) -> None:
+        """``n`` steps, recording the measurement's ``columns`` (default: all of it) at each
+        step's start into out[at + k]."""
+        for k in range(n):
+            measured = self.measurement()
+            out[at + k, : measured.size if columns is None else columns.size] = (
+                measured if columns is None else measured[columns])
+            self.step()
 
     def _ref_now(self) -> float:
         k = min(round(self.plant.time / self.dt), self.y_ref.size - 1)

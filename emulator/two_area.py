@@ -8,6 +8,7 @@ arrays.
 """
 
 import copy
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
@@ -40,6 +41,12 @@ shunt converter's m_sh at its operating point; only its DC-link loop runs, which
 capacitor needs); pi: the Fig. 2 PI controls with Table IV's gains; pi-soft: the same loops
 with this project's earlier gains (``SOFT_GAINS``); pi+st: ``pi`` plus an add-on (composed
 by the driver, which feeds u)."""
+
+
+TRACE = ("p78", "u", "delta_G1-delta_G3")
+"""What ``TwoAreaPlant.run`` records by default: P78 and the add-on input (pu) at each step's
+start, and the G1 - G3 rotor angle (rad) at its end (G1 and G3, one machine of each area:
+their angle apart tells a lost synchronism)."""
 
 
 def plant_setting(setting: str) -> str:
@@ -319,8 +326,7 @@ class TwoAreaPlant:
         self.alg = np.zeros(dyn.N_ALG)
         """Algebraic outputs (dynamics.ALG_NAMES) at the start of the last step."""
         self._zc_now = self.Zc
-        self._angle_rows = np.array([dyn.DELTA, 2 * dyn.N_STATES + dyn.DELTA])
-        """G1 and G3, one machine of each area: their angle apart tells a lost synchronism."""
+        self._trace = self.recording(TRACE)
         self.reset()
         self.p78_scheduled = self._p78_at_rest()
         """P78 (pu) of the operating point: the add-on regulates the tie-line flow's deviation."""
@@ -581,13 +587,40 @@ class TwoAreaPlant:
             self._set_topology(t1)
         self.time = t1
 
-    def run(self, n: int, out: np.ndarray, at: int = 0) -> None:
-        """``n`` steps exactly as ``step`` takes them, bit for bit, recording into
-        out[at + k] the step's start-of-step P78 and add-on input (pu) and the G1 - G3 rotor
-        angle (rad) at its end. Stretches without an ambient update or an event run in one
-        kernel call: the per-step Python work of ``step`` is what a long batch study pays for
-        most (measured: as much as the RK4 step itself)."""
-        angle_rows = self._angle_rows
+    def recording(self, names: Sequence[str]) -> np.ndarray:
+        """The columns ``run`` records for ``names`` (``dynamics.record_step``): "t" (a step's
+        start time), an algebraic output (``dynamics.ALG_NAMES``) at the step's start, "v_dc",
+        "omega_G1", "delta_G1" at its end, or a difference of two of those ("delta_G1-delta_G3")."""
+        base = self.x.size - dyn.N_UPFC
+        rows = {"v_dc": base + dyn.U_VDC}
+        for k, g in enumerate(self.network.generators):
+            rows[f"omega_{g.name}"] = k * dyn.N_STATES + dyn.OMEGA
+            rows[f"delta_{g.name}"] = k * dyn.N_STATES + dyn.DELTA
+        columns = np.zeros((len(names), 3), dtype=np.int64)
+        for c, name in enumerate(names):
+            first, minus, second = name.partition("-")
+            if name == "t":
+                columns[c, 0] = dyn.REC_START_TIME
+            elif name in dyn.ALG_NAMES:
+                columns[c, :2] = dyn.REC_ALG, dyn.ALG_NAMES.index(name)
+            elif name in rows:
+                columns[c, :2] = dyn.REC_STATE, rows[name]
+            elif minus and first in rows and second in rows:
+                columns[c] = dyn.REC_STATE_DIFF, rows[first], rows[second]
+            else:
+                raise ValueError(f"cannot record {name!r}: t, {', '.join(dyn.ALG_NAMES)}, "
+                                 f"{', '.join(rows)} or a difference of two states")
+        return columns
+
+    def run(self, n: int, out: np.ndarray, at: int = 0, columns: np.ndarray | None = None
+            ) -> None:
+        """``n`` steps exactly as ``step`` takes them, bit for bit, recording into out[at + k]
+        the step's ``columns`` (``recording``; default ``TRACE``: the start-of-step P78 and
+        add-on input (pu) and the G1 - G3 rotor angle (rad) at its end). Stretches without an
+        ambient update or an event run in one kernel call: the per-step Python work of
+        ``step`` is what a long batch run pays for most (measured: as much as the RK4 step
+        itself)."""
+        columns = self._trace if columns is None else columns
         done = 0
         while done < n:
             chunk = n - done
@@ -600,16 +633,13 @@ class TwoAreaPlant:
                                               / self.dt) - 1))
             if chunk == 0:
                 self.step()
-                out[at + done, 0] = self.alg[dyn.A_P78]
-                out[at + done, 1] = self.alg[dyn.A_U]
-                out[at + done, 2] = self.x[angle_rows[0]] - self.x[angle_rows[1]]
+                dyn.record_step(columns, self.alg, self.x, self.time, self.dt, out, at + done)
                 done += 1
                 continue
-            dyn.rk4_run(chunk, self.x, self.dt, self.params, self._zc_now,
-                        self._topology_now[1], self.u, self._work, self._cwork, self.v_bus,
-                        self._setting, self._alg, self.alg, out, at + done, angle_rows)
-            for _ in range(chunk):
-                self.time += self.dt
+            self.time = dyn.rk4_run(chunk, self.x, self.dt, self.time, self.params,
+                                    self._zc_now, self._topology_now[1], self.u, self._work,
+                                    self._cwork, self.v_bus, self._setting, self._alg,
+                                    self.alg, out, at + done, columns)
             if self._source is not None:
                 self._source.skip(chunk)
             done += chunk

@@ -11,7 +11,7 @@ import rerun.blueprint as rrb
 from PIL import Image
 
 from bridge.telemetry import Telemetry, default_blueprint
-from bridge.wire import SAMPLE_TIME_S
+from bridge.wire import steps_per_sample
 from emulator.scenarios import load_scenario
 from tools.drivers.batch import simulate
 from tools.recordings.view import (
@@ -52,7 +52,7 @@ def run_dir(tmp_path_factory) -> Path:
               "plant/voltages": np.column_stack([col("v7_pu"), col("v_dc_pu")]),
               "controller/alpha": col("alpha")}
     for role, names in ENTITIES.items():
-        step = round(SAMPLE_TIME_S / result.dt) if role == "controller" else 1
+        step = steps_per_sample(result.dt) if role == "controller" else 1
         t = col("t")[::step]
         telemetry = Telemetry(out / f"{role}.rrd", "view-test", names)
         for entity in names:

@@ -30,6 +30,7 @@ from controller.identifier import BETA_MODES, crls_update, fill_regressor
 from controller.pole_shift import TIE_BREAKS, pole_shift_control
 from emulator.scenarios import builtin
 from tools.drivers.batch import make_plant, simulate
+from tools.drivers.stepping import ClosedLoop
 from tools.harness.numpy_reference import NumpySelfTuning
 from tools.studies.siso import SisoCase, run_siso
 
@@ -436,15 +437,16 @@ def addon_trace(variant: str = "pi+st") -> dict:
     plant.reset()
     addon = make_addon(LAYOUT_TWO_AREA, variant)
     n = round(scenario.duration_s / SAMPLE_TIME_S)
-    every = round(SAMPLE_TIME_S / plant.dt)
     inputs = np.empty((n, 3))
-    states = []
-    for k in range(n):
-        inputs[k] = plant.controller_inputs()
-        plant.u = addon.step(*inputs[k])
+    states: list[str] = []
+
+    def sampled(k: int, given: tuple, _u: float) -> None:
+        inputs[len(states)] = given[:3]
         states.append(addon.status)
-        for _ in range(every):
-            plant.step()
+
+    loop = ClosedLoop(plant, addon, np.empty((0, 0)), columns=plant.recording(()),
+                      sampled=sampled)
+    loop.run(n * loop.every)
     return {"inputs": inputs, "states": states, "counters": addon.counters}
 
 

@@ -1,6 +1,6 @@
-"""Batch runs of the two-area system: plant and (for pi+st and its variants) the add-on in one
-process, as fast as the machine allows. This is the one place that composes both sides
-without a wire (ARCHITECTURE: batch mode)."""
+"""Batch runs of the two-area system: plant and (for pi+st and its variants, or a law) the
+add-on in the one closed loop (``tools.drivers.stepping.ClosedLoop``: ARCHITECTURE, batch
+mode), every step recorded (``COLUMNS``) and summarised, as fast as the machine allows."""
 
 import json
 import time
@@ -12,14 +12,15 @@ import numpy as np
 from bridge.delay import DelayLine
 from bridge.entities import BATCH, legends
 from bridge.recording import save_columns
-from bridge.wire import ADDON_VARIANTS, CONTROL_STATUS, LAYOUT_TWO_AREA, SAMPLE_TIME_S
+from bridge.wire import ADDON_VARIANTS, CONTROL_STATUS, LAYOUT_TWO_AREA
 from controller.addon import SelfTuningAddon
-from controller.laws import GuardedLaw, guarded
+from controller.laws import Addon, GuardedLaw, guarded
 from controller.profiles import make_addon
 from controller.self_tuning import SelfTuningController
 from emulator import dynamics as dyn
 from emulator.scenarios import Scenario
 from emulator.two_area import MachineModel, TwoAreaPlant, UpfcModel, plant_setting
+from tools.drivers.stepping import ClosedLoop
 
 COLUMNS = ("t", "p78_mw", "q78_mvar", "p_line_mw", "q_line_mvar", "v7_pu", "v_dc_pu", "m_se",
            "delta_m_se", "m_sh", "delta_sh", "omega_g1", "omega_g2", "omega_g3", "omega_g4",
@@ -36,6 +37,10 @@ COLUMN = {name: k for k, name in enumerate(COLUMNS)}
 FLOWS = slice(COLUMN["p78_mw"], COLUMN["q_line_mvar"] + 1)
 """P78, Q78 and the UPFC line's P and Q: the plant's ``alg`` order (``A_P78 .. A_QLINE``)."""
 SPEEDS = slice(COLUMN["omega_g1"], COLUMN["omega_g4"] + 1)
+RECORDED = ("t", "p78", "q78", "p_line", "q_line", "v7", "v_dc", "m_se", "u", "m_sh",
+            "delta_sh", "omega_G1", "omega_G2", "omega_G3", "omega_G4")
+"""The plant's names (``TwoAreaPlant.recording``) of COLUMNS up to alpha, which its run
+records (the flows then in MW)."""
 
 
 @dataclass
@@ -98,59 +103,49 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
     plant = make_plant(scenario, "pi+st" if law else setting, dt) if plant is None else plant
     plant.reset()
     n = round(duration / dt)
-    every = max(1, round(SAMPLE_TIME_S / dt))
-    ctl: SelfTuningAddon | SelfTuningController | GuardedLaw | None = None
+    ctl: Addon | None = None
     columns: tuple[str, ...] = COLUMNS
     if setting in ADDON_VARIANTS:
         ctl = make_addon(LAYOUT_TWO_AREA, setting, st_params, addon_model)
         columns += tuple(ctl.theta_names)
     elif law is not None:
         ctl = law
-    data = np.empty((n, len(columns)))
+    data = np.full((n, len(columns)), np.nan)
     addon = np.full(len(columns) - COLUMN["alpha"], np.nan)
-    t_col, p78_col, v7_col, vdc_col, mse_col, u_col, msh_col, dsh_col, g1_col = (
-        COLUMN[name] for name in ("t", "p78_mw", "v7_pu", "v_dc_pu", "m_se", "delta_m_se",
-                                  "m_sh", "delta_sh", "omega_g1"))
-    flows, speeds, addon_cols = FLOWS, SPEEDS, slice(COLUMN["alpha"], None)
-    omega_rows = [k * dyn.N_STATES + dyn.OMEGA for k in range(len(plant.gen_rows))]
-    vdc_row = plant.x.size - dyn.N_UPFC + dyn.U_VDC
-    alg = plant.alg
-    line = DelayLine.of_seconds(delay_s, jitter_s, dt, delay_seed)
-    meas_line = DelayLine.of_seconds(meas_delay_s, meas_jitter_s, dt, delay_seed + 1)
-    first_values = None
+    p78_col, g1_col = COLUMN["p78_mw"], COLUMN["omega_g1"]
+    addon_cols = slice(COLUMN["alpha"], None)
+    recorded = plant.recording(RECORDED)
     events: list[dict] = []
-    _warm_up(plant, ctl)
+
+    def sampled(k: int, _inputs: tuple, _u: float) -> None:
+        assert ctl is not None
+        status = ctl.status_code
+        if not events or events[-1]["code"] != status:
+            events.append({"t": k * dt, "code": status, "status": CONTROL_STATUS[status]})
+        addon[:] = (ctl.alpha, status, *ctl.mode, *ctl.validity, *ctl.theta)
+
+    def accept(first: int, stop: int) -> bool:
+        """Scale and complete the rows just recorded; False once the run has diverged (P78
+        not finite or G1 20 % off speed: the run stops at that row)."""
+        nonlocal data
+        rows = data[first:stop]
+        rows[:, FLOWS] *= 100.0
+        if ctl is not None:
+            rows[:, addon_cols] = addon
+        bad = ~np.isfinite(rows[:, p78_col]) | (np.abs(rows[:, g1_col] - 1.0) > 0.2)
+        if bad.any():
+            data = data[: first + int(np.argmax(bad)) + 1]
+            return False
+        return True
+
+    _warm_up(plant, ctl, recorded)
+    loop = ClosedLoop(plant, ctl, data, columns=recorded,
+                      control_line=DelayLine.of_seconds(delay_s, jitter_s, dt, delay_seed),
+                      measurement_line=DelayLine.of_seconds(meas_delay_s, meas_jitter_s, dt,
+                                                            delay_seed + 1),
+                      sampled=sampled if ctl is not None else None, stretch=n)
     started = time.perf_counter()
-    for k in range(n):
-        if ctl is not None and k % every == 0:
-            # what the emulator publishes: the add-on's inputs, then the measurement vector
-            measured = plant.measurement()
-            values = (*plant.controller_inputs(measured), *measured)
-            first_values = first_values or values
-            meas_line.push(k, values)
-            held = meas_line.held(k, first_values)
-            line.push(k, ctl.step(held[0], held[1], held[2], np.asarray(held[3:])))
-            status = ctl.status_code
-            if not events or events[-1]["code"] != status:
-                events.append({"t": k * dt, "code": status, "status": CONTROL_STATUS[status]})
-            addon[:] = (ctl.alpha, status, *ctl.mode, *ctl.validity, *ctl.theta)
-        if ctl is not None and (u := line.due(k)) is not None:
-            plant.u = u
-        plant.step()
-        row = data[k]
-        row[t_col] = plant.time - dt
-        row[flows] = alg[dyn.A_P78 : dyn.A_QLINE + 1] * 100.0
-        row[v7_col] = alg[dyn.A_V7]
-        row[vdc_col] = plant.x[vdc_row]
-        row[mse_col] = alg[dyn.A_MSE]
-        row[u_col] = alg[dyn.A_U]
-        row[msh_col] = alg[dyn.A_MSH]
-        row[dsh_col] = alg[dyn.A_DSH]
-        row[speeds] = plant.x[omega_rows]
-        row[addon_cols] = addon
-        if not np.isfinite(row[p78_col]) or abs(row[g1_col] - 1.0) > 0.2:
-            data = data[: k + 1]
-            break
+    loop.run(n, accept)
     wall = time.perf_counter() - started
     model = ctl.model() if isinstance(ctl, SelfTuningAddon) and ctl.in_service else None
     small_signal = getattr(ctl.law if isinstance(ctl, GuardedLaw) else ctl, "state_space",
@@ -161,9 +156,12 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
     return result
 
 
-def _warm_up(plant: TwoAreaPlant, ctl) -> None:
+def _warm_up(plant: TwoAreaPlant, ctl: Addon | None, recorded: np.ndarray) -> None:
     """Load (or compile) every kernel the loop calls, so wall_s times the loop alone."""
+    scratch = np.empty((1, len(recorded)))
+    plant.run(1, scratch, 0, recorded)
     plant.step()
+    dyn.record_step(recorded, plant.alg, plant.x, plant.time, plant.dt, scratch, 0)
     plant.measurement()
     plant.reset()
     if isinstance(ctl, SelfTuningAddon | SelfTuningController):

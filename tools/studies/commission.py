@@ -35,6 +35,7 @@ from controller.self_tuning import prefilter_coefficients
 from emulator.ambient import Ambient
 from emulator.scenarios import CONDITIONS
 from emulator.two_area import TwoAreaPlant
+from tools.drivers.stepping import ClosedLoop
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,29 @@ class Probe:
     dt: float = 1e-3
 
 
+class _Prbs:
+    """The probe as the law of the closed loop: a new +-amplitude every ``hold`` samples,
+    recording the raw P78 deviation and the applied input it is given at each sample."""
+
+    def __init__(self, probe: Probe, n: int) -> None:
+        self.probe = probe
+        self.raw = np.empty(n)
+        self.applied = np.empty(n)
+        self.reset()
+
+    def step(self, y: float, y_ref: float, u_applied: float, measurement: np.ndarray) -> float:
+        self.raw[self.j], self.applied[self.j] = y, u_applied
+        if self.j % self.probe.hold == 0:
+            self.u = self.probe.amplitude * self.rng.choice((-1.0, 1.0))
+        self.j += 1
+        return self.u
+
+    def reset(self) -> None:
+        self.rng = np.random.default_rng(self.probe.seed)
+        self.j = 0
+        self.u = 0.0
+
+
 def probe_data(probe: Probe) -> tuple[np.ndarray, np.ndarray]:
     """(y, u) per controller sample: the conditioned P78 deviation, and the add-on input that
     reached the plant over the interval before each sample (the identifier's u(t-1))."""
@@ -62,17 +86,10 @@ def probe_data(probe: Probe) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"bad probe {probe}")
     plant = TwoAreaPlant(CONDITIONS[probe.condition], "pi+st", probe.dt)
     plant.reset()
-    every = round(SAMPLE_TIME_S / probe.dt)
-    n = round(probe.duration_s / SAMPLE_TIME_S)
-    rng = np.random.default_rng(probe.seed)
-    raw = np.empty(n)
-    applied = np.empty(n)
-    for j in range(n):
-        raw[j], _, applied[j] = plant.controller_inputs()
-        if j % probe.hold == 0:
-            plant.u = probe.amplitude * rng.choice((-1.0, 1.0))
-        for _ in range(every):
-            plant.step()
+    law = _Prbs(probe, round(probe.duration_s / SAMPLE_TIME_S))
+    loop = ClosedLoop(plant, law, np.empty((0, 0)), columns=plant.recording(()))
+    loop.run(law.raw.size * loop.every)
+    raw, applied = law.raw, law.applied
     c = prefilter_coefficients(ADDON_CONDITIONING["washout_s"],
                                ADDON_CONDITIONING["lowpass_hz"], SAMPLE_TIME_S)
     return lfilter(c[:3], np.r_[1.0, c[3:]], raw), applied
@@ -143,22 +160,19 @@ def commission_addon(condition: str = "II", seed: int = 1, probe_amplitude: floa
     commission_s = addon.config.commission_s
     plant = TwoAreaPlant(CONDITIONS[condition], "pi+st", dt, ambient=ambient)
     plant.reset()
-    every = round(SAMPLE_TIME_S / dt)
-    limit = round(4 * commission_s / SAMPLE_TIME_S)
-    for _ in range(limit):
-        plant.u = addon.step(*plant.controller_inputs())
+    loop = ClosedLoop(plant, addon, np.empty((0, 0)), columns=plant.recording(()))
+    for _ in range(round(4 * commission_s / SAMPLE_TIME_S)):
+        loop.sample()
         if addon.in_service:
             break
-        for _ in range(every):
-            plant.step()
+        loop.run(loop.k + loop.every)
     else:
         raise RuntimeError(f"the add-on found no usable mode at condition {condition} in "
                            f"{4 * commission_s:g} s of probing")
     commissioned_at = plant.time
     for _ in range(round(refine_s / SAMPLE_TIME_S)):
-        for _ in range(every):
-            plant.step()
-        plant.u = addon.step(*plant.controller_inputs())
+        loop.run(loop.k + loop.every)
+        loop.sample()
     return {**addon.model(), "condition": condition, "ambient": ambient.as_dict(),
             "probe_amplitude": probe_amplitude, "commission_s": commission_s,
             "commissioned_at_s": commissioned_at, "in_service_s": refine_s,

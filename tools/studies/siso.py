@@ -24,6 +24,7 @@ from controller.profiles import addon_profile
 from controller.self_tuning import theta_names
 from emulator.siso_rig import SisoRig
 from tools.analysis.figures import pyplot
+from tools.drivers.stepping import ClosedLoop
 
 NA = 3
 """Order of A-hat and of B-hat: the third-order model of docs/CONTROLLER-SPEC.md 6 (na = nb)."""
@@ -92,19 +93,22 @@ def run_siso(case: SisoCase) -> SisoRun:
     hi = np.full(n, np.nan)
     active = np.zeros(n, dtype=bool)
     theta = np.full((n, 6), np.nan)
-    stable = True
-    started = time.perf_counter()
-    for k in range(n):
-        y[k], y_ref_k, _ = rig.controller_inputs()
-        if not abs(y[k]) <= case.diverge_limit:
-            stable = False
-            break
-        u[k] = rig.u = ctl.step(y[k], y_ref_k)
-        rig.step()
+
+    def admit(k: int, inputs: tuple) -> bool:
+        y[k] = inputs[0]
+        return abs(y[k]) <= case.diverge_limit
+
+    def sampled(k: int, _inputs: tuple, control: float) -> None:
+        u[k] = control
         alpha[k] = ctl.alpha
         active[k] = ctl.status == "active"
         lo[k], hi[k] = ctl.alpha_bounds
         theta[k] = ctl.theta
+
+    loop = ClosedLoop(rig, ctl, np.empty((n, 0)), columns=rig.recording(()), admit=admit,
+                      sampled=sampled)
+    started = time.perf_counter()
+    stable = loop.run(n)
     wall = time.perf_counter() - started
     run = SisoRun(case, np.arange(n) * case.ts, y, rig.y_ref, u, alpha, lo, hi, active, theta,
                   rig.plant.theta, {})
