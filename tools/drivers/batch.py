@@ -12,6 +12,7 @@ import numpy as np
 from bridge.delay import DelayLine
 from bridge.entities import BATCH, legends
 from bridge.recording import save_columns
+from bridge.settings import PLANT_WITH_ADDON, parse_setting
 from bridge.wire import ADDON_VARIANTS, CONTROL_STATUS, LAYOUT_TWO_AREA
 from controller.addon import SelfTuningAddon
 from controller.laws import Addon, GuardedLaw, guarded
@@ -96,11 +97,13 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
     if late:
         raise ValueError(f"{scenario.name}: an event starts at {late[0]} s, not before the end "
                          f"of a {duration} s run")
-    if law is None and setting.startswith("pi+") and setting not in ADDON_VARIANTS:
-        law = guarded(setting[3:])  # pi+LAW
+    parsed = parse_setting(setting, warm=False)
+    if law is None and parsed.law is not None:
+        law = guarded(parsed.law)
     elif law is not None and setting != "pi":
         raise ValueError(f"a law is the add-on of the pi setting, got {setting!r} with it")
-    plant = make_plant(scenario, "pi+st" if law else setting, dt) if plant is None else plant
+    plant = (make_plant(scenario, PLANT_WITH_ADDON if law else setting, dt) if plant is None
+             else plant)
     plant.reset()
     n = round(duration / dt)
     ctl: Addon | None = None

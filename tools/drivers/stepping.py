@@ -13,13 +13,14 @@ from collections.abc import Callable
 import numpy as np
 
 from bridge.delay import DelayLine
+from bridge.settings import PLANT_WITH_ADDON, WARM, parse_setting
 from bridge.wire import ADDON_VARIANTS, LAYOUT_TWO_AREA, WITHOUT_ADDON, steps_per_sample
 from controller.laws import Addon, Law, guarded
 from controller.profiles import make_addon, warm_model
 from emulator.plant import Plant
 from emulator.two_area import TwoAreaPlant
 
-STUDY_SETTINGS = (*WITHOUT_ADDON, *ADDON_VARIANTS, "pi+st-warm", "pi+pod")
+STUDY_SETTINGS = (*WITHOUT_ADDON, *ADDON_VARIANTS, WARM, "pi+pod")
 """A study's settings: the plant's PI controls without (none) or with (pi) their add-on
 input, an add-on variant (pi+st from no model: it probes, then damps), pi+st started warm
 from the model it commissioned itself at condition II (Table II's pi+st column), or a law as
@@ -145,24 +146,18 @@ def advance(plant: TwoAreaPlant, ctl: Law | None, until_s: float, rec: Recorder)
     return ok
 
 
-def is_law_setting(setting: str) -> bool:
-    """pi+LAW: a ``controller.laws`` law as the add-on (not an add-on variant)."""
-    return setting.startswith("pi+") and setting not in (*ADDON_VARIANTS, "pi+st-warm")
-
-
 def study_addon(setting: str, overrides: dict | None = None, warm: dict | None = None
                 ) -> Addon | None:
     """The add-on of a study ``setting`` (None for none and pi); ``overrides`` are the
     self-tuning add-on's parameters (pi+st and its warm start), ``warm`` the warm start's
     model (default: the packaged one)."""
-    if setting not in STUDY_SETTINGS and not is_law_setting(setting):
-        raise ValueError(f"setting must be one of {STUDY_SETTINGS} or pi+LAW, got "
-                         f"{setting!r}")
-    if setting in WITHOUT_ADDON:
+    parsed = parse_setting(setting)
+    if parsed.law is not None:
+        return guarded(parsed.law)
+    if parsed.addon is None:
         return None
-    if is_law_setting(setting):
-        return guarded(setting[3:])
-    if setting == "pi+st-warm":
-        return make_addon(LAYOUT_TWO_AREA, "pi+st", overrides,
+    if parsed.warm:
+        return make_addon(LAYOUT_TWO_AREA, parsed.addon, overrides,
                           model=warm_model() if warm is None else warm)
-    return make_addon(LAYOUT_TWO_AREA, setting, overrides if setting == "pi+st" else None)
+    return make_addon(LAYOUT_TWO_AREA, parsed.addon,
+                      overrides if parsed.addon == PLANT_WITH_ADDON else None)

@@ -42,10 +42,11 @@ from typing import Any
 import numpy as np
 
 from bridge.documents import read_document
+from bridge.settings import parse_setting
 from controller.laws import LawError, make_law
 from emulator.scenarios import DISTURBANCES
 from emulator.two_area import LOAD_MODELS
-from tools.drivers.stepping import STUDY_SETTINGS, is_law_setting
+from tools.drivers.stepping import STUDY_SETTINGS
 
 DEFAULT_PARAMS: dict[str, Any] = {"p78_mw": 300.0, "tie_km": 250.0, "disturbance": "A",
                                   "start_s": 1.0, "load_model": "impedance", "seed": None,
@@ -112,9 +113,10 @@ def _check_value(axis: str, value: Any) -> Any:
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
             raise SweepSpecError(f"{where}: ambient seeds are integers >= 0, got {value!r}")
         return value
-    if axis == "setting" and isinstance(value, str) and is_law_setting(value):
+    law = _law_of(value) if axis == "setting" else None
+    if law is not None:
         try:  # pi+LAW: a law that cannot be made fails here, not on every worker
-            make_law(value[3:])
+            make_law(law)
         except LawError as exc:
             raise SweepSpecError(f"{where}: {exc}") from None
         return value
@@ -303,3 +305,13 @@ def points(spec: SweepSpec, version: str) -> list[SweepPoint]:
 def case_key(params: dict[str, Any]) -> str:
     """The case a point belongs to: its parameters without the setting."""
     return json.dumps({a: params[a] for a in AXES if a != "setting"}, sort_keys=True)
+
+
+def _law_of(setting: object) -> str | None:
+    """The plug-in law of a ``pi+LAW`` setting, else None (``bridge.settings``)."""
+    if not isinstance(setting, str):
+        return None
+    try:
+        return parse_setting(setting).law
+    except ValueError:
+        return None
