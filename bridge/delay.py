@@ -13,6 +13,21 @@ from collections import deque
 from dataclasses import dataclass, field
 
 
+@dataclass(kw_only=True)
+class DelayOptions:
+    """The emulator's added delays of both paths, in plant seconds (each field named as its
+    flag)."""
+
+    delay: float = 0.0
+    """Added transport delay of each control."""
+    delay_jitter: float = 0.0
+    delay_seed: int = 1
+    """The seed of both paths' jitter (the measurements': ``delay_seed + 1``)."""
+    meas_delay: float = 0.0
+    """Added transport delay of each published measurement."""
+    meas_delay_jitter: float = 0.0
+
+
 @dataclass
 class DelayLine:
     delay_steps: int = 0

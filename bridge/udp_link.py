@@ -20,6 +20,7 @@ import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from bridge.endpoints import parse_endpoint
 from bridge.udp_layout import REJECT_REASONS, DatagramError, Layout
@@ -32,13 +33,22 @@ PLANT_SIGNALS = ("sample", "u")
 RECEIVE_BYTES = 65536
 
 
-def udp_requested(layout: object, listen: object, send: object) -> bool:
-    """Whether a process's UDP flags ask for UDP I/O: all three, or none (ValueError for
-    some but not all)."""
-    given = [v is not None for v in (layout, listen, send)]
-    if any(given) and not all(given):
-        raise ValueError("UDP I/O needs --udp-layout, --udp-listen and --udp-send")
-    return all(given)
+@dataclass(kw_only=True)
+class UdpOptions:
+    """A process's UDP flags (each field named as its flag)."""
+
+    udp_layout: Path | None = None
+    """Raw UDP I/O in this layout: the datagrams' values and their order."""
+    udp_listen: str | None = None
+    udp_send: str | None = None
+
+    def requested(self) -> bool:
+        """Whether the flags ask for UDP I/O: all three, or none (ValueError for some but
+        not all)."""
+        given = [v is not None for v in (self.udp_layout, self.udp_listen, self.udp_send)]
+        if any(given) and not all(given):
+            raise ValueError("UDP I/O needs --udp-layout, --udp-listen and --udp-send")
+        return all(given)
 
 
 @dataclass

@@ -20,6 +20,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
+from typing import ClassVar
 
 from bridge.c37118 import (
     CMD_CFG2,
@@ -37,6 +38,7 @@ from bridge.c37118 import (
 )
 from bridge.endpoints import parse_endpoint
 from bridge.wire import ANSWERS_BY_STAMP, KIND_MEAS, LAYOUT_TWO_AREA, SAMPLE_TIME_S, Frame
+from controller.ports import SampleSource, SourceClosedError
 
 CONFIG_WAIT_S = 5.0
 """How long the PMU may take to answer the CFG-2 request."""
@@ -44,8 +46,31 @@ REJECT_REASONS = ("sync", "size", "type", "crc", "idcode", "nonfinite", "before_
                   "config")
 
 
-class PdcClosedError(ConnectionError):
+class PdcClosedError(SourceClosedError):
     """The PMU closed the stream."""
+
+
+@dataclass(kw_only=True)
+class PdcOptions:
+    """The PDC input's flags (each field named as its flag)."""
+
+    name: ClassVar[str] = "pdc"
+    flag: ClassVar[str] = "--pdc"
+    pdc: str | None = None
+    """Sample on an IEEE C37.118.2 stream at this tcp/HOST:PORT."""
+    pdc_signal: str = "P78"
+    pdc_scale: float = 0.01
+    pdc_applied: str | None = "UADD"
+    pdc_idcode: int = 1
+
+    def requested(self) -> bool:
+        return self.pdc is not None
+
+    def make(self) -> "PdcInput | None":
+        if self.pdc is None:
+            return None
+        return PdcInput(self.pdc, self.pdc_signal, self.pdc_scale, self.pdc_applied,
+                        self.pdc_idcode)
 
 
 Reader = Callable[[tuple[Measured, ...]], float]
@@ -87,8 +112,11 @@ def locate(config: Config, name: str) -> Reader:
 
 
 @dataclass
-class PdcInput:
-    """One C37.118 stream read on the caller's thread (``next`` blocks up to a timeout)."""
+class PdcInput(SampleSource):
+    """One C37.118 stream read on the caller's thread (``samples`` blocks up to a timeout);
+    its answers go over Zenoh."""
+
+    label: ClassVar[str] = "PDC"
 
     address: str
     signal: str = "P78"
@@ -108,7 +136,7 @@ class PdcInput:
     _applied: Reader | None = None
     _first_value: float | None = None
 
-    def open(self, wait_s: float, stopped) -> None:
+    def open(self, wait_s: float, stopped: Callable[[], bool]) -> None:
         """Connect (retrying up to ``wait_s``), take CFG-2, turn the stream on."""
         host, port = parse_endpoint(self.address, "tcp")
         if not 1 <= self.idcode <= 65535:
@@ -213,6 +241,11 @@ class PdcInput:
                      (stamp_us - (self.first_stamp_us or 0)) / 1e6, arrived,
                      values=((value - self._first_value) * self.scale, 0.0, applied),
                      layout=LAYOUT_TWO_AREA)
+
+    def feed(self) -> str:
+        assert self.config is not None, "open() waits for the configuration"
+        return (f"the C37.118 stream at {self.address} (IDCODE {self.idcode}, "
+                f"{self.config.rate} frames/s, signal {self.signal})")
 
     def close(self) -> None:
         if self._sock is None:

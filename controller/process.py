@@ -18,9 +18,10 @@ The controller is configured from the measurement layout and the chosen add-on v
 (``model_in``) and leaves its model in service in one at the end (``model_out``). Every change
 of the add-on's state (probing, in service, frozen, re-identifying) goes out as the control
 frame's status and into the recording as an event.
-Fed from a standard interface instead (``pdc``: an IEEE C37.118 stream, ``udp_layout``: raw
-UDP datagrams), every data frame or datagram is a sample answered as it arrives
-(``_run_fed``).
+Ports (``controller.ports``): fed by a transport instead (``ControllerOptions.transports``:
+an IEEE C37.118 stream, raw UDP datagrams), every data frame or datagram is a sample answered
+as it arrives (``_run_fed``); the answers go to the control sink the source names (its own
+link) or over Zenoh.
 An emulator that vanishes without its stop event (a crash, a kill) is waited for up to
 ``wait_peer``; when one publishes again, the identifier starts over (``reset``: back to no
 model, the loaded one, or the profile's commissioned model), the sequence check accepts the
@@ -47,9 +48,7 @@ from bridge.runtime import (
     ProcessOptions,
     wait_for,
 )
-from bridge.session import realtime_publisher
 from bridge.stats import Timings
-from bridge.udp_link import udp_requested
 from bridge.wire import (
     ADDON_VARIANTS,
     EVENT_STOP,
@@ -60,15 +59,16 @@ from bridge.wire import (
     SAMPLE_TIME_S,
     Frame,
     FrameDecoder,
-    encode_ctrl,
 )
 from controller import pod
 from controller.addon import SelfTuningAddon, load_model, save_model
 from controller.laws import GuardedLaw, law_choice, make_law
-from controller.pdc import PdcClosedError, PdcInput
+from controller.pdc import PdcOptions
+from controller.ports import ControlSink, SampleSource, SourceClosedError, Transport
+from controller.ports.zenoh_link import ZenohControls
 from controller.profiles import addon_overrides, make_addon
 from controller.self_tuning import SelfTuningController
-from controller.udp_source import UdpSource
+from controller.udp_source import ControllerUdpOptions
 
 SAMPLE_LEAD_S = 0.0002
 """How long before the emulator publishes a sample measurement the controller wakes (then
@@ -108,17 +108,12 @@ class ControllerOptions(ProcessOptions):
     path.py:factory), with its ``law_param`` (key=value) or a ``law_file``."""
     law_param: list[str] = field(default_factory=list)
     law_file: Path | None = None
-    pdc: str | None = None
-    """Sample on an IEEE C37.118.2 stream at this tcp/HOST:PORT (``controller.pdc``)."""
-    pdc_signal: str = "P78"
-    pdc_scale: float = 0.01
-    pdc_applied: str | None = "UADD"
-    pdc_idcode: int = 1
-    udp_layout: Path | None = None
-    """Raw UDP I/O in this layout (``controller.udp_source``): measurements in on
-    ``udp_listen``, the control out to ``udp_send``."""
-    udp_listen: str | None = None
-    udp_send: str | None = None
+    c37118: PdcOptions = field(default_factory=PdcOptions)
+    raw_udp: ControllerUdpOptions = field(default_factory=ControllerUdpOptions)
+
+    def transports(self) -> tuple[Transport, ...]:
+        """The transports that may feed the controller (one at a time)."""
+        return (self.c37118, self.raw_udp)
 
 
 @dataclass(slots=True)
@@ -144,9 +139,9 @@ def check_options(options: ControllerOptions) -> None:
                          f"deadline={options.deadline}")
     if options.addon not in ADDON_VARIANTS:
         raise ValueError(f"add-on must be one of {ADDON_VARIANTS}, got {options.addon!r}")
-    udp_requested(options.udp_layout, options.udp_listen, options.udp_send)
-    if options.pdc is not None and options.udp_layout is not None:
-        raise ValueError("one input at a time: --pdc or --udp-layout")
+    transports = options.transports()
+    if sum(transport.requested() for transport in transports) > 1:
+        raise ValueError(f"one input at a time: {' or '.join(t.flag for t in transports)}")
 
 
 def warm_up_kernels(addon: str) -> None:
@@ -159,6 +154,8 @@ def warm_up_kernels(addon: str) -> None:
 
 class ControllerProcess(PacedProcess[ControllerOptions]):
     role = CONTROLLER
+    sink: ControlSink
+    """Where the answers go (made in the session)."""
 
     def __init__(self, options: ControllerOptions) -> None:
         check_options(options)
@@ -200,11 +197,11 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         self.emulator_stalls = 0
         """Silences after which the same emulator published on (not a restart)."""
         self.last_u = 0.0
-        self.pdc = None if options.pdc is None else PdcInput(
-            options.pdc, options.pdc_signal, options.pdc_scale, options.pdc_applied,
-            options.pdc_idcode)
-        self.udp = None if options.udp_layout is None else UdpSource(
-            options.udp_layout, options.udp_listen or "", options.udp_send or "")
+        self.sources = {transport.name: transport.make() for transport in options.transports()}
+        """Each transport's source by its stats key (None: off); at most one is on."""
+        self.fed: SampleSource | None = next(
+            (source for source in self.sources.values() if source is not None), None)
+        """The source that feeds the loop (None: the Zenoh measurements, on the grid)."""
 
     def _overrides(self, layout: int) -> dict:
         o = self.options
@@ -234,13 +231,7 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         u = self.last_u = ctl.step(y, y_ref, u_applied, np.asarray(frame.values[3:]))
         computed = time.monotonic_ns()
         status = ctl.status_code
-        alpha = ctl.alpha  # a law without a pole shift has none: 0 on the wire
-        if self.udp is not None:
-            self.udp.deliver(frame, u)
-        else:
-            self.ctrl_pub.put(encode_ctrl(self.ctrl_seq, frame.plant_time, time.monotonic_ns(),
-                                          frame.seq, u, alpha if math.isfinite(alpha) else 0.0,
-                                          status))
+        self.sink.deliver(self.ctrl_seq, frame, u, ctl.alpha, status)
         published = time.monotonic_ns()
         self.ctrl_seq += 1
         self._log(ctl, frame.plant_time, wall_s, u, status)
@@ -269,13 +260,12 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         self.telemetry.add("controller/status", t, wall_s, float(status))
 
     def _session(self, session: zenoh.Session) -> None:
-        fed = self.pdc or self.udp
-        if fed is not None:
-            self._session_fed(session, fed)
+        if self.fed is not None:
+            self._session_fed(session, self.fed)
             return
         o = self.options
         lockstep = o.mode == "lockstep"
-        self.ctrl_pub = realtime_publisher(session, self.keys.ctrl, lossless=lockstep)
+        self.sink = ZenohControls(session, self.keys, lossless=lockstep)
         measurements = NewestFrame(session, self.keys.meas, self.decoder, keep_all=lockstep)
         emulator = PeerWatch(session, self.keys.alive("emulator"))
         events = session.declare_subscriber(self.keys.event, self._on_event)
@@ -300,13 +290,13 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         events.undeclare()
         measurements.undeclare()
 
-    def _session_fed(self, session: zenoh.Session, source: PdcInput | UdpSource) -> None:
-        """Fed by a PMU stream or UDP datagrams: every data frame or datagram is a sample,
-        answered as it arrives (lockstep and real time alike: the source paces the loop);
-        the control goes out over Zenoh (PDC) or as a datagram (UDP)."""
+    def _session_fed(self, session: zenoh.Session, source: SampleSource) -> None:
+        """Fed by a transport (a PMU stream, UDP datagrams): every data frame or datagram is
+        a sample, answered as it arrives (lockstep and real time alike: the source paces the
+        loop); the control goes to the source's own sink (a datagram) or over Zenoh (PDC)."""
         o = self.options
-        self.ctrl_pub = realtime_publisher(session, self.keys.ctrl,
-                                           lossless=o.mode == "lockstep")
+        self.sink = source.sink() or ZenohControls(session, self.keys,
+                                                   lossless=o.mode == "lockstep")
         emulator = PeerWatch(session, self.keys.alive("emulator"))
         events = session.declare_subscriber(self.keys.event, self._on_event)
         warm_up_kernels(o.addon)
@@ -317,18 +307,12 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
             source.close()
             events.undeclare()
             if isinstance(exc, ConnectionError):
-                raise PeerMissingError(f"PDC: {exc}") from None
+                raise PeerMissingError(f"{source.label}: {exc}") from None
             raise
         self._go_realtime()
         token = session.liveliness().declare_token(self.keys.alive("controller"))
-        if isinstance(source, PdcInput):
-            assert source.config is not None, "open() waits for the configuration"
-            feed = (f"the C37.118 stream at {o.pdc} (IDCODE {source.idcode}, "
-                    f"{source.config.rate} frames/s, signal {o.pdc_signal})")
-        else:
-            feed = f"UDP datagrams on {o.udp_listen}, controls to {o.udp_send}"
-        print(f"controller: {o.mode}, fed by {feed}, deadline {o.deadline * 1e3:g} ms",
-              flush=True)
+        print(f"controller: {o.mode}, fed by {source.feed()}, deadline "
+              f"{o.deadline * 1e3:g} ms", flush=True)
         self.started_ns = time.monotonic_ns()
         try:
             self._run_fed(source, emulator)
@@ -337,14 +321,14 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
             token.undeclare()
             events.undeclare()
 
-    def _run_fed(self, source: PdcInput | UdpSource, emulator: PeerWatch) -> None:
+    def _run_fed(self, source: SampleSource, emulator: PeerWatch) -> None:
         last = time.monotonic_ns()
         deadline_ns = self.options.deadline * 1e9
         while not (self.stop.is_set() or self.emulator_stopped.is_set() or
                    self._duration_over()):
             try:
                 frames = source.samples(0.05)
-            except PdcClosedError as exc:
+            except SourceClosedError as exc:
                 print(f"controller: {exc}; stopping", flush=True)
                 self.silent_stop = True
                 return
@@ -557,8 +541,8 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
             "stopped_by": self.stop.signal_name or ("emulator silent" if self.silent_stop
                                                     else "end"),
             "realtime_warnings": self.warnings,
-            "pdc": None if self.pdc is None else self.pdc.counters(),
-            "udp": None if self.udp is None else self.udp.counters(),
+            **{name: None if source is None else source.counters()
+               for name, source in self.sources.items()},
         }
 
     def _addon_summary(self) -> dict | None:

@@ -9,28 +9,50 @@ any other value is skipped.
 """
 
 import queue
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 from bridge.udp_layout import load_layout
-from bridge.udp_link import PLANT_SIGNALS, Received, UdpLink
+from bridge.udp_link import PLANT_SIGNALS, Received, UdpLink, UdpOptions
 from bridge.wire import KIND_MEAS, LAYOUT_TWO_AREA, SAMPLE_TIME_S, Frame
+from controller.ports import ControlSink, SampleSource
 
 
-class UdpSource:
+@dataclass(kw_only=True)
+class ControllerUdpOptions(UdpOptions):
+    name: ClassVar[str] = "udp"
+    flag: ClassVar[str] = "--udp-layout"
+
+    def make(self) -> "UdpSource | None":
+        if not self.requested():
+            return None
+        assert self.udp_layout and self.udp_listen and self.udp_send, "requested()"
+        return UdpSource(self.udp_layout, self.udp_listen, self.udp_send)
+
+
+class UdpSource(SampleSource, ControlSink):
     """Samples from measurement datagrams; controls back to the plant."""
+
+    label: ClassVar[str] = "UDP"
 
     def __init__(self, layout_file: Path, listen: str, send_to: str) -> None:
         layout = load_layout(layout_file, None, PLANT_SIGNALS,
                              required_to_controller=("y",), required_to_plant=("u",))
         self.link = UdpLink(layout.to_controller, layout.to_plant, listen, send_to,
                             keep_all=True)
-        self.last_u = 0.0
-        """The law's last output: the applied input of a layout without ``u_applied``."""
         self._count = 0
 
-    def open(self, wait_s: float, stopped) -> None:
+    def open(self, wait_s: float, stopped: Callable[[], bool]) -> None:
         """Bind (the plant's first datagram is then the first sample)."""
         self.link.start()
+
+    def feed(self) -> str:
+        return f"UDP datagrams on {self.link.listen}, controls to {self.link.send_to}"
+
+    def sink(self) -> ControlSink:
+        return self
 
     def samples(self, timeout: float) -> list[Frame]:
         """The measurement frames of the datagrams that arrived within ``timeout``."""
@@ -53,8 +75,9 @@ class UdpSource:
                      values=(v["y"], v.get("y_ref", 0.0), v.get("u_applied", self.last_u)),
                      layout=LAYOUT_TWO_AREA)
 
-    def deliver(self, frame: Frame, u: float) -> None:
-        """The control answering ``frame``, as a datagram."""
+    def deliver(self, seq: int, frame: Frame, u: float, alpha: float, status: int) -> None:
+        """The control answering ``frame``, as a datagram (the layout carries ``u`` and the
+        sample it answers)."""
         self.link.send({"sample": frame.seq, "u": u})
 
     def close(self) -> None:

@@ -20,28 +20,24 @@ resumes with the next valid frame.
 Lockstep: at every controller sample the emulator publishes the measurement and waits for the
 control that answers it; the trajectory equals the batch run's bit for bit.
 
-Standard interfaces: with ``pmu`` the plant's phasors also go out as an IEEE C37.118 stream
-(``emulator.pmu``, from its own thread), and a control may answer one of its data frames by
-timestamp; with ``udp_layout`` the measurements and the add-on input travel as raw UDP
-datagrams (``bridge.udp_link``) instead of Zenoh frames, in real time only.
+Ports (``emulator.ports``): the loop publishes each measurement on the Zenoh stream of record
+and to every transport's sink (the C37.118 PMU, raw UDP: ``EmulatorOptions.transports``), and
+takes its controls from one source: the one a transport brings back (UDP), else the Zenoh
+control frames. The session, the tokens and the events stay on Zenoh whatever the transports.
 """
 
-import math
-import queue
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
-from pathlib import Path
+from contextlib import ExitStack
+from dataclasses import dataclass, field
 
 import numpy as np
 import zenoh
 
 from bridge.clock import PacingClock
-from bridge.delay import DelayLine
-from bridge.endpoints import exposure, parse_endpoint
+from bridge.delay import DelayLine, DelayOptions
 from bridge.entities import EMULATOR, legends
 from bridge.runtime import (
-    NewestFrame,
     PacedProcess,
     PeerMissingError,
     PeerWatch,
@@ -50,12 +46,8 @@ from bridge.runtime import (
     Watchdog,
     wait_for,
 )
-from bridge.session import realtime_publisher
 from bridge.stats import OutputError, Timings
-from bridge.udp_layout import load_layout
-from bridge.udp_link import CONTROLLER_SIGNALS, PLANT_SIGNALS, UdpLink, udp_requested
 from bridge.wire import (
-    ANSWERS_BY_STAMP,
     EVENT_NAMES,
     EVENT_OVERRUN_REANCHOR,
     EVENT_SCENARIO,
@@ -63,20 +55,24 @@ from bridge.wire import (
     EVENT_STOP,
     EVENT_WATCHDOG_CLEAR,
     EVENT_WATCHDOG_TRIP,
-    FLAG_SAMPLE,
     KIND_CTRL,
     LAYOUT_SISO,
     LAYOUT_TWO_AREA,
     SAMPLE_TIME_S,
-    VALUE_LIMIT,
     Frame,
     FrameDecoder,
-    Keys,
-    encode_event,
-    encode_meas,
 )
 from emulator import dynamics as dyn
-from emulator.pmu import PmuServer, Sample, channels
+from emulator.ports import (
+    AnsweringSource,
+    ControlSource,
+    MeasurementSink,
+    PortContext,
+    Transport,
+)
+from emulator.ports.pmu import PmuOptions
+from emulator.ports.udp import EmulatorUdpOptions
+from emulator.ports.zenoh_link import Outbox, ZenohControls
 from emulator.scenarios import load_scenario, with_ambient
 from emulator.siso_rig import SisoRig
 from emulator.two_area import TwoAreaPlant, plant_setting
@@ -84,9 +80,6 @@ from emulator.two_area import TwoAreaPlant, plant_setting
 STOP_REPEATS = 3
 """How many times the stop event goes out (a lost one made the controller wait for a restart:
 seen once in nine runs at 1 % loss over UDP)."""
-STOP_SPACING_S = 0.02
-"""The pause before each repeat: long enough for a full send buffer to drain."""
-_PUBLISHED_KEEP = 4096
 TWIN_QUERY_S = 10.0
 """Bound on the query for another emulator's liveliness token."""
 WRITE_SLACK_S = 0.0006
@@ -117,27 +110,13 @@ class EmulatorOptions(ProcessOptions):
     answer_window: float | None = None
     """How long a sample step waits for its answer (None: the watchdog's timeout for a plant
     that steps at the controller's period, 0 for a faster one)."""
-    delay: float = 0.0
-    """Added transport delay of each control (plant seconds; bridge.delay)."""
-    delay_jitter: float = 0.0
-    delay_seed: int = 1
-    meas_delay: float = 0.0
-    """Added transport delay of each published measurement (plant seconds)."""
-    meas_delay_jitter: float = 0.0
-    pmu: str | None = None
-    """Serve the plant's phasors over IEEE C37.118.2 at this tcp/HOST:PORT (emulator.pmu)."""
-    pmu_rate: int = 50
-    pmu_idcode: int = 1
-    pmu_epoch: float | None = None
-    """Unix seconds of plant time 0 in the PMU's timestamps (None: the loop's UTC start)."""
-    udp_layout: Path | None = None
-    """Raw UDP I/O in this layout (bridge.udp_link): measurements out to ``udp_send``, the
-    add-on input in on ``udp_listen``, instead of the controller's Zenoh frames."""
-    udp_listen: str | None = None
-    udp_send: str | None = None
-    udp_await_controller: bool = False
-    """With UDP I/O, still wait for an upfc-hil controller's token before the loop starts
-    (``run`` sets it: its controller listens only after its warm-up)."""
+    delays: DelayOptions = field(default_factory=DelayOptions)
+    c37118: PmuOptions = field(default_factory=PmuOptions)
+    raw_udp: EmulatorUdpOptions = field(default_factory=EmulatorUdpOptions)
+
+    def transports(self) -> tuple[Transport, ...]:
+        """The optional transports, in the order their sinks publish and open."""
+        return (self.c37118, self.raw_udp)
 
 
 def build_plant(options: EmulatorOptions):
@@ -151,86 +130,6 @@ def build_plant(options: EmulatorOptions):
     plant = TwoAreaPlant(scenario.condition, plant_setting(options.controller), options.dt,
                          events=scenario.events, ambient=scenario.ambient)
     return plant, LAYOUT_TWO_AREA, round(options.duration / options.dt)
-
-
-class Outbox:
-    """The emulator's frames out, each stream numbered: measurements (through their added
-    delay) and events. It remembers when each recent measurement went out: a control that
-    answers none of them is foreign, and an answer's arrival gives the loop latency."""
-
-    def __init__(self, layout: int, meas_delay: DelayLine) -> None:
-        self.layout = layout
-        self.meas_delay = meas_delay
-        self.sent_ns: dict[int, int] = {}
-        self.stamps: dict[int, int] = {}
-        """The sample measurements also sent as PMU data frames: timestamp (us) -> sequence
-        (a control answering a data frame: ``bridge.wire.ANSWERS_BY_STAMP``)."""
-        self.meas_seq = 0
-        self.event_seq = 0
-        self._first_values: tuple | None = None
-        self._meas: zenoh.Publisher | None = None
-        self._events: zenoh.Publisher | None = None
-
-    def connect(self, session: zenoh.Session, keys: Keys, lossless: bool) -> None:
-        self._meas = realtime_publisher(session, keys.meas, lossless=lossless)
-        self._events = realtime_publisher(session, keys.event, lossless=lossless)
-
-    def check(self, frame: Frame) -> str | None:
-        """The control frames' check (``FrameDecoder.decode``)."""
-        return None if self._answered(frame.answers) in self.sent_ns else "unknown_answer"
-
-    def _answered(self, answers: int) -> int:
-        if answers & ANSWERS_BY_STAMP:
-            return self.stamps.get(answers & ~ANSWERS_BY_STAMP, -1)
-        return answers
-
-    def resolve(self, frame: Frame) -> Frame:
-        """A control answering a PMU data frame as one answering the sample measurement of
-        the same instant (the accounting, the lockstep and the loop latency then treat both
-        alike)."""
-        if frame.answers & ANSWERS_BY_STAMP:
-            return replace(frame, answers=self._answered(frame.answers))
-        return frame
-
-    def stamped(self, stamp_us: int, seq: int) -> None:
-        self.stamps[stamp_us] = seq
-        if len(self.stamps) > _PUBLISHED_KEEP:
-            self.stamps.pop(next(iter(self.stamps)))
-
-    def measurement(self, k: int, plant_time: float, values: tuple, sample: bool) -> int:
-        """Publish step ``k``'s values (or the delayed ones due); returns the sequence."""
-        assert self._meas is not None, "connect() comes before the first measurement"
-        if self._first_values is None:
-            self._first_values = values
-        self.meas_delay.push(k, values)
-        values = self.meas_delay.held(k, self._first_values)
-        seq = self.meas_seq
-        now = time.monotonic_ns()
-        # known before it is sent: the answer can arrive (on Zenoh's thread) before put()
-        # returns here, and was then rejected as answering nothing (lockstep stalled on it)
-        self.sent_ns[seq] = now
-        self.sent_ns.pop(seq - _PUBLISHED_KEEP, None)
-        self._meas.put(encode_meas(seq, plant_time, now, values, self.layout,
-                                   FLAG_SAMPLE if sample else 0))
-        self.meas_seq += 1
-        return seq
-
-    def event(self, plant_time: float, code: int, value: float = 0.0) -> int:
-        """Publish an event; returns its send time."""
-        assert self._events is not None, "connect() comes before the first event"
-        now = time.monotonic_ns()
-        self._events.put(encode_event(self.event_seq, plant_time, now, code, value))
-        self.event_seq += 1
-        return now
-
-    def stops(self, plant_time: float, repeats: int) -> None:
-        """The stop event (again): on a lossy link the one frame that ends the controller's
-        run is sent a few times (the controller takes the first; the rest are duplicates),
-        ``STOP_SPACING_S`` apart: back to back, one full socket buffer could swallow all of
-        them (a controller over UDP at 1 % loss once saw none and waited for a restart)."""
-        for _ in range(repeats):
-            time.sleep(STOP_SPACING_S)
-            self.event(plant_time, EVENT_STOP)
 
 
 class Overruns:
@@ -289,11 +188,11 @@ class Emulator(PacedProcess[EmulatorOptions]):
         super().__init__(options, Timings(self.n_steps + 16, TIMING))
         dt = self.plant.dt
         self.every = max(1, round(SAMPLE_TIME_S / dt))
+        d = options.delays
         self.outbox = Outbox(self.layout, DelayLine.of_seconds(
-            options.meas_delay, options.meas_delay_jitter, dt, options.delay_seed + 1))
+            d.meas_delay, d.meas_delay_jitter, dt, d.delay_seed + 1))
         self.decoder = FrameDecoder(KIND_CTRL)
-        self.delay = DelayLine.of_seconds(options.delay, options.delay_jitter, dt,
-                                          options.delay_seed)
+        self.delay = DelayLine.of_seconds(d.delay, d.delay_jitter, dt, d.delay_seed)
         self.watchdog = Watchdog(options.watchdog_periods, SAMPLE_TIME_S)
         self.stale = StalePeriods(self.every)
         waits = self._answer_window() > 0
@@ -309,122 +208,34 @@ class Emulator(PacedProcess[EmulatorOptions]):
         self.events_announced = 0
         """The plant's scenario events published so far."""
         self.steps_done = 0
-        self.controls: NewestFrame | None = None
-        """The control frames' slot (made in the session)."""
         self.trajectory = np.full((self.n_steps, len(self.plant.measurement()) + 2), np.nan)
-        self.pmu = self._make_pmu()
-        self.pmu_sample: Sample | None = None
-        """The sample measured in this real-time step, for the PMU at its end."""
-        self.udp = self._make_udp()
-        self.udp_samples: dict[int, int] = {}
-        """Sample counter -> measurement sequence, of the measurements sent over UDP."""
-        self.udp_controls = 0
+        self.ports, self.sinks, self.source = self._ports()
+        self.answering = self.source if isinstance(self.source, AnsweringSource) else None
+        """The source, when a sample step may wait for its answer (and lockstep run)."""
+
+    def _ports(self) -> tuple[dict[str, MeasurementSink | None], list[MeasurementSink],
+                              ControlSource]:
+        """Each transport's sink by its stats key (None: off), the sinks on, and the control
+        source: the first a sink brings back, else the Zenoh control frames."""
+        o = self.options
+        context = PortContext(self.plant, self.layout, self.every, o.mode, o.scenario,
+                              o.run_id, o.duration, self.outbox, self.wall_s)
+        ports = {transport.name: transport.make(context) for transport in o.transports()}
+        sinks = [port for port in ports.values() if port is not None]
+        brought = (source for sink in sinks if (source := sink.controls()) is not None)
+        return ports, sinks, next(brought, None) or ZenohControls(self.decoder, self.outbox)
 
     def _legends(self) -> dict[str, list[str]]:
         return legends(self.role, siso=self.layout == LAYOUT_SISO)
-
-    def _make_udp(self) -> UdpLink | None:
-        """The raw UDP link (``--udp-layout``), not yet bound (ValueError for a bad layout,
-        a missing address, or lockstep: UDP has no answer to wait for)."""
-        o = self.options
-        if not udp_requested(o.udp_layout, o.udp_listen, o.udp_send):
-            return None
-        if o.mode != "realtime":
-            raise ValueError("UDP I/O runs in real time: a lost datagram is a held input, "
-                             "not a lockstep to wait on")
-        if self.layout != LAYOUT_TWO_AREA:
-            raise ValueError("UDP I/O serves the two-area plant (whose step is shorter than a "
-                             "sample: it applies each input as it comes, never waits)")
-        assert o.udp_layout and o.udp_listen and o.udp_send, "checked above"
-        layout = load_layout(o.udp_layout, (*CONTROLLER_SIGNALS,
-                                            *self.plant.measurement_names),
-                             PLANT_SIGNALS, required_to_controller=())
-        return UdpLink(layout.to_plant, layout.to_controller, o.udp_listen, o.udp_send)
-
-    def _make_pmu(self) -> PmuServer | None:
-        """The C37.118 server (``--pmu``), not yet listening (ValueError for a bad address,
-        rate or IDCODE, or a plant without buses)."""
-        o = self.options
-        if o.pmu is None:
-            return None
-        if self.layout != LAYOUT_TWO_AREA:
-            raise ValueError("--pmu serves the two-area plant's phasors: the SISO plant has "
-                             "no buses")
-        plant = self.plant
-        if abs(self.every * plant.dt - SAMPLE_TIME_S) > 1e-9:
-            raise ValueError(f"--pmu frames the controller's samples: --dt {plant.dt:g} must "
-                             f"divide {SAMPLE_TIME_S:g} s")
-        if o.pmu_epoch is not None and not 0 <= o.pmu_epoch < 2**32 - o.duration - 1:
-            raise ValueError(f"--pmu-epoch must be Unix seconds that SOC (32 bits) can hold "
-                             f"to the end of the run, got {o.pmu_epoch:g}")
-        chans = channels(plant.network, o.pmu_idcode, o.pmu_rate, plant.has_upfc)
-        header = (f"upfc-hil emulator PMU: Kundur two-area system, scenario {o.scenario}, "
-                  f"run {o.run_id}. Positive-sequence phasors of the network solution, RMS "
-                  f"line-to-neutral V and A; FREQ/ROCOF from the bus angle over 20 ms. Time is "
-                  f"plant time from an epoch, not UTC-synchronised (STAT bit 13 set).")
-        return PmuServer(o.pmu, chans, realtime=o.mode == "realtime",
-                         epoch_us=None if o.pmu_epoch is None else round(o.pmu_epoch * 1e6),
-                         header=header)
 
     # --- wire -------------------------------------------------------------------------
     def _publish_meas(self, sample: bool, k: int) -> int:
         measured = self.plant.measurement()
         values = (*self.plant.controller_inputs(measured), *measured)
         seq = self.outbox.measurement(k, self.plant.time, values, sample)
-        if sample and self.pmu is not None:
-            self._offer_pmu(seq, measured, values[2])
-        if sample and self.udp is not None:
-            self._send_udp(k // self.every, seq, values, measured)
+        for sink in self.sinks:
+            sink.publish(k, seq, sample, values, measured)
         return seq
-
-    def _send_udp(self, sample: int, seq: int, values: tuple, measured: np.ndarray) -> None:
-        """The sample's datagram, by the layout's names (it takes those it lists)."""
-        assert self.udp is not None, "called with a UDP link"
-        self.udp_samples[sample] = seq
-        self.udp_samples.pop(sample - _PUBLISHED_KEEP, None)
-        named = dict(zip(self.plant.measurement_names, measured.tolist(), strict=True))
-        named.update(sample=sample, time=self.plant.time, y=values[0], y_ref=values[1],
-                     u_applied=values[2])
-        self.udp.send(named)
-
-    def _udp_control(self) -> Frame | None:
-        """The newest control datagram not taken yet, as a control frame answering the
-        measurement of its sample (or the latest one, for a layout without the counter)."""
-        assert self.udp is not None, "called with a UDP link"
-        got = self.udp.take()
-        if got is None:
-            return None
-        sample = got.values.get("sample")
-        answers = self.udp_samples.get(int(sample), -1) if sample is not None else \
-            self.outbox.meas_seq - 1
-        u = got.values["u"]
-        if answers < 0 or abs(u) > VALUE_LIMIT:  # as the Zenoh frames' checks count them
-            self.udp.rejected["unknown_answer" if answers < 0 else "range"] += 1
-            return None
-        self.udp_controls += 1
-        return Frame(KIND_CTRL, self.udp_controls, self.plant.time, got.arrived_ns,
-                     answers=answers, u=u)
-
-    def _offer_pmu(self, seq: int, measured: np.ndarray, u_applied: float) -> None:
-        """The sample's values for the PMU's thread (known by their stamp before they leave:
-        the answer may come first). Lockstep hands them over at once; real time at the end
-        of the step (``_account``), so that the server's encoding and sending fall in the
-        loop's sleep and not in the rest of its step (GIL)."""
-        assert self.pmu is not None, "called with a PMU"
-        plant = self.plant
-        t = plant.time
-        self.outbox.stamped(self.pmu.stamp_us(t), seq)
-        lag = self.wall_s(time.monotonic_ns()) - t if self.started_ns else math.nan
-        self.pmu_sample = Sample(round(t * 1e6), lag, plant.v_bus.copy(), plant.tie_in_force,
-                                 float(measured[dyn.A_P78]), float(measured[dyn.A_MSE]),
-                                 u_applied)
-        if self.options.mode == "lockstep":
-            self._hand_to_pmu()
-
-    def _hand_to_pmu(self) -> None:
-        if self.pmu is not None and self.pmu_sample is not None:
-            self.pmu.offer(self.pmu_sample)
-            self.pmu_sample = None
 
     def _event(self, code: int, value: float = 0.0) -> None:
         """Publish an event and note it in the recording (the viewer's events view)."""
@@ -436,30 +247,11 @@ class Emulator(PacedProcess[EmulatorOptions]):
 
     # --- run --------------------------------------------------------------------------
     def _session(self, session: zenoh.Session) -> None:
-        if self.udp is not None:
-            self.udp.start()
-            print(f"emulator: UDP I/O ({self.options.udp_layout}): measurements to "
-                  f"{self.udp.send_to}, the add-on input on {self.udp.listen}"
-                  + exposure(parse_endpoint(self.udp.listen, "udp")[0], "raw UDP"),
-                  flush=True)
-        try:
-            self._session_pmu(session)
-        finally:
-            if self.udp is not None:
-                self.udp.close()
-
-    def _session_pmu(self, session: zenoh.Session) -> None:
-        if self.pmu is None:
+        with ExitStack() as opened:
+            for sink in self.sinks:
+                sink.open()
+                opened.callback(sink.close)
             self._serve(session)
-            return
-        self.pmu.start()
-        print(f"emulator: PMU (IEEE C37.118.2) on tcp/{self.pmu.host}:{self.pmu.port}, "
-              f"{self.options.pmu_rate} frames/s, IDCODE {self.options.pmu_idcode}"
-              + exposure(self.pmu.host, "C37.118"), flush=True)
-        try:
-            self._serve(session)
-        finally:
-            self.pmu.close()
 
     def _serve(self, session: zenoh.Session) -> None:
         o = self.options
@@ -467,32 +259,28 @@ class Emulator(PacedProcess[EmulatorOptions]):
         self.outbox.connect(session, self.keys, lossless=lockstep)
         self._refuse_a_twin(session)
         token = session.liveliness().declare_token(self.keys.alive("emulator"))
-        controls = self.controls = NewestFrame(session, self.keys.ctrl, self.decoder,
-                                               keep_all=lockstep, check=self.outbox.check,
-                                               resolve=self.outbox.resolve)
+        self.source.listen(session, self.keys, lockstep)
         # a new controller process starts its sequence at 0 again
         controller = PeerWatch(session, self.keys.alive("controller"),
                                on_appear=self.decoder.restart)
         print(f"emulator: {o.scenario}, {o.mode}, dt {self.plant.dt * 1e3:g} ms, "
               f"{o.duration:g} s; waiting for the controller on {o.prefix}", flush=True)
-        if self.udp is None or o.udp_await_controller:
-            # a UDP peer has no token: the plant runs, holding 0 till it speaks
+        if self.source.awaits_controller:
             wait_for(controller.present, o.wait_peer, "controller", self.stop)
         self._warm_up()
         self._go_realtime()
-        self._run(self._run_lockstep if lockstep else self._run_realtime, controls, controller)
+        self._run(self._run_lockstep if lockstep else self._run_realtime, controller)
         token.undeclare()
-        controls.undeclare()
+        self.source.unlisten()
 
-    def _run(self, loop: Callable[[NewestFrame, PeerWatch], None], controls: NewestFrame,
-             controller: PeerWatch) -> None:
+    def _run(self, loop: Callable[[PeerWatch], None], controller: PeerWatch) -> None:
         """The paced ``loop`` between the start and the stop events."""
         self._event(EVENT_START)
         self.started_ns = time.monotonic_ns()
-        if self.pmu is not None:
-            self.pmu.anchor(time.time_ns() // 1000)
+        for sink in self.sinks:
+            sink.started()
         try:
-            loop(controls, controller)
+            loop(controller)
         except OutputError:
             # the controller must see a stop, not a crash to wait out
             self.outbox.stops(self.plant.time, STOP_REPEATS)
@@ -560,41 +348,40 @@ class Emulator(PacedProcess[EmulatorOptions]):
         return k % max(1, round(1.0 / self.plant.dt)) == 0  # once per plant second
 
     # --- lockstep -----------------------------------------------------------------------
-    def _run_lockstep(self, controls: NewestFrame, controller: PeerWatch) -> None:
+    def _run_lockstep(self, controller: PeerWatch) -> None:
         for k in range(self.n_steps):
             if self.stop.is_set():
                 break
             if k % self.every == 0:
                 seq = self._publish_meas(True, k)
-                self._hold(k, self._answer_of(seq, controls, controller).u)
+                self._hold(k, self._answer_of(seq, controller).u)
             self._apply_due(k)
             self._step(k, self.wall_s(time.monotonic_ns()))
             if self._each_second(k):
                 self.writer.request()
                 self.writer.write_all()
 
-    def _answer_of(self, seq: int, controls: NewestFrame, controller: PeerWatch) -> Frame:
+    def _answer_of(self, seq: int, controller: PeerWatch) -> Frame:
         """Lockstep: block until the control answering ``seq``; the controller vanishing,
         a stop signal or ``wait_peer`` of silence end the wait."""
-        assert controls.queue is not None, "lockstep subscribes with keep_all"
+        assert self.answering is not None, "a source without answers refuses lockstep"
         waited = 0.0
         while True:
-            try:
-                frame = controls.queue.get(timeout=0.1)
-            except queue.Empty:
+            frame = self.answering.next(0.1)
+            if frame is None:
                 waited += 0.1
                 if self.stop.is_set():
-                    raise KeyboardInterrupt from None
+                    raise KeyboardInterrupt
                 if controller.gone.is_set() or waited >= self.options.wait_peer:
                     raise PeerMissingError(
                         f"no control answering measurement {seq} (lockstep): the controller "
-                        f"{'vanished' if controller.gone.is_set() else 'is silent'}") from None
+                        f"{'vanished' if controller.gone.is_set() else 'is silent'}")
                 continue
             if frame.answers == seq:
                 return frame
 
     # --- real time: wait -> publish -> answer -> apply -> step -> account ------------------
-    def _run_realtime(self, controls: NewestFrame, controller: PeerWatch) -> None:
+    def _run_realtime(self, controller: PeerWatch) -> None:
         pace = _Pace(PacingClock(self.plant.dt), round(self._answer_window() * 1e9))
         pace.clock.start()
         for k in range(self.n_steps):
@@ -602,9 +389,8 @@ class Emulator(PacedProcess[EmulatorOptions]):
                 break
             step = self._wait(pace, k)
             self._publish(step)
-            self._answer(pace, step, controls, controller)
-            self._apply(pace, step, controls.take() if self.udp is None
-                        else self._udp_control(), controller)
+            self._answer(pace, step, controller)
+            self._apply(pace, step, self.source.take(), controller)
             self._step(k, self.wall_s(step.woke_ns))
             self._account(pace, step)
 
@@ -618,20 +404,20 @@ class Emulator(PacedProcess[EmulatorOptions]):
         if step.sample or step.k % self.options.publish_every == 0:
             step.published = self._publish_meas(step.sample, step.k)
 
-    def _answer(self, pace: _Pace, step: _Step, controls: NewestFrame,
-                controller: PeerWatch) -> None:
+    def _answer(self, pace: _Pace, step: _Step, controller: PeerWatch) -> None:
         """A sample step waits up to the answer window for the control that answers it
-        (unless the controller's token is gone: then the plant runs on its own grid; a UDP
-        peer is never waited for)."""
-        if not (pace.window_ns and step.sample) or controller.gone.is_set() or self.udp:
+        (unless the controller's token is gone: then the plant runs on its own grid; a source
+        without answers, a UDP peer, is never waited for)."""
+        if not (pace.window_ns and step.sample) or controller.gone.is_set() \
+                or self.answering is None:
             return
         waiting = time.monotonic_ns()
-        answered = controls.wait_until(lambda: controls.newest is not None
-                                       and controls.newest.answers >= step.published,
-                                       # from the wake-up when it is late: a late step still
-                                       # waits for its answer, not on the held control
-                                       max(pace.clock.deadline_ns(), step.woke_ns)
-                                       + pace.window_ns)
+        answered = self.answering.wait_answer(step.published,
+                                              # from the wake-up when it is late: a late step
+                                              # still waits for its answer, not on the held
+                                              # control
+                                              max(pace.clock.deadline_ns(), step.woke_ns)
+                                              + pace.window_ns)
         step.waited_ns = time.monotonic_ns() - waiting
         if answered:
             self.answered += 1
@@ -677,7 +463,8 @@ class Emulator(PacedProcess[EmulatorOptions]):
 
     def _account(self, pace: _Pace, step: _Step) -> None:
         """The step's timing, the overrun policy, the once-a-second writes."""
-        self._hand_to_pmu()
+        for sink in self.sinks:
+            sink.step_end()
         done = time.monotonic_ns()
         compute_us = (done - step.woke_ns - step.waited_ns) / 1e3  # the step's own work
         self.timing["compute"].add(compute_us)
@@ -735,24 +522,18 @@ class Emulator(PacedProcess[EmulatorOptions]):
             "answers": {"window_s": self._answer_window(), "answered": self.answered,
                         "unanswered": self.unanswered},
             "last_output": self._last_output(),
-            "control_delay": {"delay_s": o.delay, "jitter_s": o.delay_jitter},
-            "measurement_delay": {"delay_s": o.meas_delay, "jitter_s": o.meas_delay_jitter},
+            "control_delay": {"delay_s": o.delays.delay, "jitter_s": o.delays.delay_jitter},
+            "measurement_delay": {"delay_s": o.delays.meas_delay,
+                                  "jitter_s": o.delays.meas_delay_jitter},
             "controller_appearances": self.controller_appearances,
             "timing": self.timing.summary() if timing else {},
             "frames": {**self.decoder.counters(), "stale": self.stale.count,
-                       **self._control_fates()},
+                       **self.source.fates()},
             "stopped_by": self.stop.signal_name or "end",
             "realtime_warnings": self.warnings,
-            "pmu": None if self.pmu is None else self.pmu.counters(),
-            "udp": None if self.udp is None else self.udp.counters(),
+            **{name: None if port is None else port.counters()
+               for name, port in self.ports.items()},
         }
-
-    def _control_fates(self) -> dict:
-        """What became of the accepted controls besides being applied (real time): every
-        accepted control is applied, superseded by a newer one before a step took it, or,
-        at most one, still untaken when the loop ended."""
-        c = self.controls
-        return {"superseded": c.superseded if c else 0, "untaken": int(bool(c and c.untaken))}
 
     def _last_output(self) -> dict:
         """The plant's output now (the live status line and the verdict's divergence check)."""

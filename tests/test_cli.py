@@ -40,8 +40,17 @@ def test_every_command_has_help(name, capsys):
                                                   (ControllerOptions, controller_command)])
 def test_every_option_is_named_as_its_flag(options, command):
     dests = {action.dest for action in _parser_of(command)._actions}
-    fields = {f.name for f in dataclasses.fields(options)} - NOT_FLAGS
+    fields = _flag_fields(options) - NOT_FLAGS
     assert fields <= dests, f"fields without a flag of that name: {sorted(fields - dests)}"
+
+
+def _flag_fields(cls: type) -> set[str]:
+    """The field names of an options dataclass, those of its ports' groups in their stead."""
+    names = set()
+    for f in dataclasses.fields(cls):
+        group = isinstance(f.type, type) and dataclasses.is_dataclass(f.type)
+        names |= _flag_fields(f.type) if group and f.name != "session" else {f.name}
+    return names
 
 
 def test_run_passes_every_shared_flag_to_the_children():

@@ -173,7 +173,7 @@ def test_bad_commands_are_counted_and_the_stream_goes_on(plant):
 
 
 def test_a_control_answering_a_stamp_never_sent_is_foreign():
-    from emulator.process import Outbox
+    from emulator.ports.zenoh_link import Outbox
 
     outbox = Outbox(2, None)
     outbox.sent_ns[5] = 1

@@ -7,6 +7,7 @@ import json
 
 import pytest
 
+from bridge.delay import DelayOptions
 from bridge.entities import BATCH, CONTROLLER, EMULATOR, ENTITIES, Entity, legends, register
 from bridge.runtime import (
     PacedProcess,
@@ -135,8 +136,9 @@ def test_the_options_share_the_process_fields_named_as_the_flags():
             "mlock", "viewer"} <= shared
     for options in (EmulatorOptions, ControllerOptions):
         assert issubclass(options, ProcessOptions)
-    assert {"controller", "delay", "delay_jitter", "meas_delay", "meas_delay_jitter"} <= {
-        f.name for f in dataclasses.fields(EmulatorOptions)}
+    assert {"controller", "delays"} <= {f.name for f in dataclasses.fields(EmulatorOptions)}
+    assert {"delay", "delay_jitter", "meas_delay", "meas_delay_jitter"} <= {
+        f.name for f in dataclasses.fields(DelayOptions)}
 
 
 # --- the recordings' entity table ----------------------------------------------------------

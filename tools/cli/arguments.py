@@ -239,9 +239,16 @@ def forward(args: argparse.Namespace, child: argparse.ArgumentParser,
 
 def options_from(args: argparse.Namespace, cls: type, **given: object):
     """An options dataclass from the parsed flags, field by field (its fields are named as
-    the flags), with ``given`` for what is not a flag (the session, a checked folder)."""
-    names = {f.name for f in dataclasses.fields(cls)}
-    values = {name: getattr(args, name) for name in names if hasattr(args, name)}
+    the flags; a field that is an options dataclass itself, one port's group, is built the
+    same way), with ``given`` for what is not a flag (the session, a checked folder)."""
+    values = {}
+    for f in dataclasses.fields(cls):
+        if f.name in given:
+            continue
+        if isinstance(f.type, type) and dataclasses.is_dataclass(f.type):
+            values[f.name] = options_from(args, f.type)
+        elif hasattr(args, f.name):
+            values[f.name] = getattr(args, f.name)
     return cls(**{**values, **given})
 
 
