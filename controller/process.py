@@ -2,7 +2,8 @@
 
 Real time: wakes every Ts on an absolute grid, takes the period's sample measurement, runs
 ``SelfTuningController.step`` (numba, GIL released) and publishes the control. The grid is
-phased on the plant's controller-sample instants (frames flagged ``FLAG_SAMPLE``): it wakes
+phased on the plant's controller-sample instants (frames flagged ``FLAG_SAMPLE``; the grid
+and the frames: ``controller.ports.zenoh_link``): it wakes
 ``SAMPLE_LEAD_S`` before the emulator publishes one and then blocks until that frame lands
 (a fixed phase after the send either woke before the frame, using one a whole period old, or
 spun through its arrival and delayed it); a frame that does not come within a share of the
@@ -38,7 +39,6 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from bridge.clock import PacingClock, phase_shift_ns
 from bridge.entities import CONTROLLER, Entity, register
 from bridge.runtime import (
     NewestFrame,
@@ -65,26 +65,16 @@ from controller.addon import SelfTuningAddon, load_model, save_model
 from controller.laws import GuardedLaw, law_choice, make_law
 from controller.pdc import PdcOptions
 from controller.ports import ControlSink, SampleSource, SourceClosedError, Transport
-from controller.ports.zenoh_link import ZenohControls
+from controller.ports.zenoh_link import ZenohControls, ZenohSamples
 from controller.profiles import addon_overrides, make_addon
 from controller.self_tuning import SelfTuningController
 from controller.udp_source import ControllerUdpOptions
 
-SAMPLE_LEAD_S = 0.0002
-"""How long before the emulator publishes a sample measurement the controller wakes (then
-blocks until the frame lands: it sleeps through the arrival instead of spinning into it)."""
-SAMPLE_WAIT_SHARE = 0.5
-"""The share of the deadline a cycle waits for its sample frame (the rest computes); then it
-takes the newest frame, or, when nothing newer came, waits on for the sample up to Ts/2."""
-REPHASE_TOLERANCE_S = 0.0003
-"""A sample frame sent further than this off the grid (modulo Ts) re-phases the grid."""
 SILENCE_S = 1.0
 """In real time, no measurement for this long means the emulator is gone (a fallback to its
 liveliness token, which a loaded machine can deliver late)."""
 STOP_EVENT_GRACE_S = 0.5
 """How long the stop event is awaited after the emulator went, before it counts as a crash."""
-_LEAD_NS = round(SAMPLE_LEAD_S * 1e9)
-_TOLERANCE_NS = round(REPHASE_TOLERANCE_S * 1e9)
 TIMING = ("wake_jitter", "measurement_age", "compute", "publish")
 """The timing series, by their names in the stats file."""
 _CAPACITY = 1 << 20
@@ -114,22 +104,6 @@ class ControllerOptions(ProcessOptions):
     def transports(self) -> tuple[Transport, ...]:
         """The transports that may feed the controller (one at a time)."""
         return (self.c37118, self.raw_udp)
-
-
-@dataclass(slots=True)
-class _Grid:
-    """The real-time loop's grid, phased on the plant's sample instants, and what the loop
-    carries from cycle to cycle."""
-
-    clock: PacingClock
-    ts_ns: int
-    wait_ns: int
-    """How long after the wake-up a cycle waits for its sample frame."""
-    deadline_ns: float
-    used_seq: int = -1
-    """The measurement answered last: a cycle without a newer one is stale."""
-    offset_ns: int = 0
-    """The last sample frame's offset from the grid (0: on it), waiting for a second."""
 
 
 def check_options(options: ControllerOptions) -> None:
@@ -266,7 +240,7 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         o = self.options
         lockstep = o.mode == "lockstep"
         self.sink = ZenohControls(session, self.keys, lossless=lockstep)
-        measurements = NewestFrame(session, self.keys.meas, self.decoder, keep_all=lockstep)
+        measurements = ZenohSamples(session, self.keys, self.decoder, lockstep)
         emulator = PeerWatch(session, self.keys.alive("emulator"))
         events = session.declare_subscriber(self.keys.event, self._on_event)
         warm_up_kernels(o.addon)
@@ -433,61 +407,24 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
             self._maybe_flush()
 
     # --- real time: wake -> take the sample -> answer -> follow the plant's phase ---------
-    def _run_realtime(self, measurements: NewestFrame, emulator: PeerWatch) -> None:
-        grid = self._phase_grid(measurements, emulator)
+    def _run_realtime(self, measurements: ZenohSamples, emulator: PeerWatch) -> None:
+        o = self.options
+        grid = measurements.phase_grid(o.ts, o.deadline,
+                                       lambda: self._over(emulator, measurements))
         while grid is not None and not self._over(emulator, measurements):
             late = grid.clock.wait()
             woke = grid.clock.deadline_ns()
             self.timing["wake_jitter"].add(late / 1e3)
             self.cycles += 1
-            frame = self._sample_of(grid, measurements, woke)
+            frame, missed = measurements.sample_of(grid, woke)
+            self.late_samples += missed
             if frame is None or frame.seq <= grid.used_seq:
                 self.stale += 1
             else:
                 grid.used_seq = frame.seq
                 self._cycle(frame, late, woke, grid.deadline_ns)
-            self._follow_phase(grid, measurements.newest_sample, woke + _LEAD_NS)
+            self.rephases += measurements.follow_phase(grid, woke)
             self._maybe_flush()
-
-    def _phase_grid(self, measurements: NewestFrame, emulator: PeerWatch) -> _Grid | None:
-        """The grid: wake SAMPLE_LEAD_S before the emulator publishes a sample measurement
-        (same host: the same monotonic clock), then wait for that very frame. None when the
-        run ended before a first sample came."""
-        first = measurements.newest_sample
-        while first is None and not self._over(emulator, measurements):
-            time.sleep(0.0005)  # phase on a sample instant of the plant
-            first = measurements.newest_sample
-        if first is None:
-            return None
-        o = self.options
-        ts_ns = round(o.ts * 1e9)
-        clock = PacingClock(o.ts)
-        periods = (time.monotonic_ns() - first.send_ns) // ts_ns + 1
-        clock.start(first.send_ns - _LEAD_NS + (periods - 1) * ts_ns)
-        return _Grid(clock, ts_ns, round(o.deadline * SAMPLE_WAIT_SHARE * 1e9),
-                     o.deadline * 1e9)
-
-    def _sample_of(self, grid: _Grid, measurements: NewestFrame, woke: int) -> Frame | None:
-        """This period's sample frame, waited for; or, late, the newest frame there is."""
-        # this period's sample frame: sent after the middle of the previous period
-        since_ns = woke + _LEAD_NS - grid.ts_ns // 2
-
-        def sampled() -> bool:
-            frame = measurements.newest_sample
-            return frame is not None and frame.send_ns >= since_ns
-
-        if measurements.wait_until(sampled, woke + grid.wait_ns):
-            return measurements.newest_sample
-        self.late_samples += 1
-        frame = measurements.newest  # no sample in time: the newest there is
-        if (frame is None or frame.seq <= grid.used_seq) and measurements.wait_until(
-                sampled, woke + grid.ts_ns // 2):
-            # nothing newer (a plant that publishes only its samples): answer the late
-            # sample late, a counted deadline miss, rather than skip it (a skipped sample
-            # shifts the identifier's history: the SISO plant diverged after about 30 s of
-            # host stalls that way)
-            frame = measurements.newest_sample
-        return frame
 
     def _cycle(self, frame: Frame, late_ns: int, woke_ns: int, deadline_ns: float) -> None:
         start = time.monotonic_ns()
@@ -499,23 +436,6 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         self.deadline.add(published - woke_ns > deadline_ns)
         self.telemetry.add("timing/controller", frame.plant_time, self.wall_s(start),
                            (late_ns / 1e3, age_us, (computed - start) / 1e3))
-
-    def _follow_phase(self, grid: _Grid, sample: Frame | None, expected_ns: int) -> None:
-        """Keep the grid on the plant's sample instants: an emulator that re-anchored after
-        an overrun (or a restarted one) publishes them at another phase of the period; the
-        grid moves later by that offset (modulo Ts), counted in ``rephases``, once two
-        sample frames in a row show the same offset. One late frame (the emulator woke late
-        on a busy host) moved the grid by its lateness and the next, on time, by the rest of
-        the period: that sample was then answered a whole period late (a CPU hog on each
-        core: 26-94 re-phases in 10 s of the SISO plant, which diverged)."""
-        if sample is None:
-            return
-        shift = phase_shift_ns(sample.send_ns, expected_ns, grid.ts_ns, _TOLERANCE_NS)
-        confirmed = shift and grid.offset_ns and abs(shift - grid.offset_ns) <= _TOLERANCE_NS
-        if confirmed:
-            grid.clock.shift(shift)
-            self.rephases += 1
-        grid.offset_ns = 0 if confirmed else shift
 
     def _maybe_flush(self) -> None:
         """Once a second, right after a cycle's control went out (the next sample is most of
