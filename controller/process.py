@@ -2,7 +2,8 @@
 
 Real time: wakes every Ts on an absolute grid, takes the period's sample measurement, runs
 ``SelfTuningController.step`` (numba, GIL released) and publishes the control. The grid is
-phased on the plant's controller-sample instants (frames flagged ``FLAG_SAMPLE``): it wakes
+phased on the plant's controller-sample instants (frames flagged ``FLAG_SAMPLE``; the grid
+and the frames: ``controller.ports.zenoh_link``): it wakes
 ``SAMPLE_LEAD_S`` before the emulator publishes one and then blocks until that frame lands
 (a fixed phase after the send either woke before the frame, using one a whole period old, or
 spun through its arrival and delayed it); a frame that does not come within a share of the
@@ -18,9 +19,10 @@ The controller is configured from the measurement layout and the chosen add-on v
 (``model_in``) and leaves its model in service in one at the end (``model_out``). Every change
 of the add-on's state (probing, in service, frozen, re-identifying) goes out as the control
 frame's status and into the recording as an event.
-Fed from a standard interface instead (``pdc``: an IEEE C37.118 stream, ``udp_layout``: raw
-UDP datagrams), every data frame or datagram is a sample answered as it arrives
-(``_run_fed``).
+Ports (``controller.ports``): fed by a transport instead (``ControllerOptions.transports``:
+an IEEE C37.118 stream, raw UDP datagrams), every data frame or datagram is a sample answered
+as it arrives (``_run_fed``); the answers go to the control sink the source names (its own
+link) or over Zenoh.
 An emulator that vanishes without its stop event (a crash, a kill) is waited for up to
 ``wait_peer``; when one publishes again, the identifier starts over (``reset``: back to no
 model, the loaded one, or the profile's commissioned model), the sequence check accepts the
@@ -37,7 +39,6 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from bridge.clock import PacingClock, phase_shift_ns
 from bridge.entities import CONTROLLER, Entity, register
 from bridge.runtime import (
     NewestFrame,
@@ -47,9 +48,7 @@ from bridge.runtime import (
     ProcessOptions,
     wait_for,
 )
-from bridge.session import realtime_publisher
 from bridge.stats import Timings
-from bridge.udp_link import udp_requested
 from bridge.wire import (
     ADDON_VARIANTS,
     EVENT_STOP,
@@ -60,31 +59,22 @@ from bridge.wire import (
     SAMPLE_TIME_S,
     Frame,
     FrameDecoder,
-    encode_ctrl,
 )
 from controller import pod
 from controller.addon import SelfTuningAddon, load_model, save_model
 from controller.laws import GuardedLaw, law_choice, make_law
-from controller.pdc import PdcClosedError, PdcInput
+from controller.pdc import PdcOptions
+from controller.ports import ControlSink, SampleSource, SourceClosedError, Transport
+from controller.ports.zenoh_link import ZenohControls, ZenohSamples
 from controller.profiles import addon_overrides, make_addon
 from controller.self_tuning import SelfTuningController
-from controller.udp_source import UdpSource
+from controller.udp_source import ControllerUdpOptions
 
-SAMPLE_LEAD_S = 0.0002
-"""How long before the emulator publishes a sample measurement the controller wakes (then
-blocks until the frame lands: it sleeps through the arrival instead of spinning into it)."""
-SAMPLE_WAIT_SHARE = 0.5
-"""The share of the deadline a cycle waits for its sample frame (the rest computes); then it
-takes the newest frame, or, when nothing newer came, waits on for the sample up to Ts/2."""
-REPHASE_TOLERANCE_S = 0.0003
-"""A sample frame sent further than this off the grid (modulo Ts) re-phases the grid."""
 SILENCE_S = 1.0
 """In real time, no measurement for this long means the emulator is gone (a fallback to its
 liveliness token, which a loaded machine can deliver late)."""
 STOP_EVENT_GRACE_S = 0.5
 """How long the stop event is awaited after the emulator went, before it counts as a crash."""
-_LEAD_NS = round(SAMPLE_LEAD_S * 1e9)
-_TOLERANCE_NS = round(REPHASE_TOLERANCE_S * 1e9)
 TIMING = ("wake_jitter", "measurement_age", "compute", "publish")
 """The timing series, by their names in the stats file."""
 _CAPACITY = 1 << 20
@@ -108,33 +98,12 @@ class ControllerOptions(ProcessOptions):
     path.py:factory), with its ``law_param`` (key=value) or a ``law_file``."""
     law_param: list[str] = field(default_factory=list)
     law_file: Path | None = None
-    pdc: str | None = None
-    """Sample on an IEEE C37.118.2 stream at this tcp/HOST:PORT (``controller.pdc``)."""
-    pdc_signal: str = "P78"
-    pdc_scale: float = 0.01
-    pdc_applied: str | None = "UADD"
-    pdc_idcode: int = 1
-    udp_layout: Path | None = None
-    """Raw UDP I/O in this layout (``controller.udp_source``): measurements in on
-    ``udp_listen``, the control out to ``udp_send``."""
-    udp_listen: str | None = None
-    udp_send: str | None = None
+    c37118: PdcOptions = field(default_factory=PdcOptions)
+    raw_udp: ControllerUdpOptions = field(default_factory=ControllerUdpOptions)
 
-
-@dataclass(slots=True)
-class _Grid:
-    """The real-time loop's grid, phased on the plant's sample instants, and what the loop
-    carries from cycle to cycle."""
-
-    clock: PacingClock
-    ts_ns: int
-    wait_ns: int
-    """How long after the wake-up a cycle waits for its sample frame."""
-    deadline_ns: float
-    used_seq: int = -1
-    """The measurement answered last: a cycle without a newer one is stale."""
-    offset_ns: int = 0
-    """The last sample frame's offset from the grid (0: on it), waiting for a second."""
+    def transports(self) -> tuple[Transport, ...]:
+        """The transports that may feed the controller (one at a time)."""
+        return (self.c37118, self.raw_udp)
 
 
 def check_options(options: ControllerOptions) -> None:
@@ -144,9 +113,9 @@ def check_options(options: ControllerOptions) -> None:
                          f"deadline={options.deadline}")
     if options.addon not in ADDON_VARIANTS:
         raise ValueError(f"add-on must be one of {ADDON_VARIANTS}, got {options.addon!r}")
-    udp_requested(options.udp_layout, options.udp_listen, options.udp_send)
-    if options.pdc is not None and options.udp_layout is not None:
-        raise ValueError("one input at a time: --pdc or --udp-layout")
+    transports = options.transports()
+    if sum(transport.requested() for transport in transports) > 1:
+        raise ValueError(f"one input at a time: {' or '.join(t.flag for t in transports)}")
 
 
 def warm_up_kernels(addon: str) -> None:
@@ -159,6 +128,8 @@ def warm_up_kernels(addon: str) -> None:
 
 class ControllerProcess(PacedProcess[ControllerOptions]):
     role = CONTROLLER
+    sink: ControlSink
+    """Where the answers go (made in the session)."""
 
     def __init__(self, options: ControllerOptions) -> None:
         check_options(options)
@@ -200,11 +171,11 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         self.emulator_stalls = 0
         """Silences after which the same emulator published on (not a restart)."""
         self.last_u = 0.0
-        self.pdc = None if options.pdc is None else PdcInput(
-            options.pdc, options.pdc_signal, options.pdc_scale, options.pdc_applied,
-            options.pdc_idcode)
-        self.udp = None if options.udp_layout is None else UdpSource(
-            options.udp_layout, options.udp_listen or "", options.udp_send or "")
+        self.sources = {transport.name: transport.make() for transport in options.transports()}
+        """Each transport's source by its stats key (None: off); at most one is on."""
+        self.fed: SampleSource | None = next(
+            (source for source in self.sources.values() if source is not None), None)
+        """The source that feeds the loop (None: the Zenoh measurements, on the grid)."""
 
     def _overrides(self, layout: int) -> dict:
         o = self.options
@@ -234,13 +205,7 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         u = self.last_u = ctl.step(y, y_ref, u_applied, np.asarray(frame.values[3:]))
         computed = time.monotonic_ns()
         status = ctl.status_code
-        alpha = ctl.alpha  # a law without a pole shift has none: 0 on the wire
-        if self.udp is not None:
-            self.udp.deliver(frame, u)
-        else:
-            self.ctrl_pub.put(encode_ctrl(self.ctrl_seq, frame.plant_time, time.monotonic_ns(),
-                                          frame.seq, u, alpha if math.isfinite(alpha) else 0.0,
-                                          status))
+        self.sink.deliver(self.ctrl_seq, frame, u, ctl.alpha, status)
         published = time.monotonic_ns()
         self.ctrl_seq += 1
         self._log(ctl, frame.plant_time, wall_s, u, status)
@@ -269,14 +234,13 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         self.telemetry.add("controller/status", t, wall_s, float(status))
 
     def _session(self, session: zenoh.Session) -> None:
-        fed = self.pdc or self.udp
-        if fed is not None:
-            self._session_fed(session, fed)
+        if self.fed is not None:
+            self._session_fed(session, self.fed)
             return
         o = self.options
         lockstep = o.mode == "lockstep"
-        self.ctrl_pub = realtime_publisher(session, self.keys.ctrl, lossless=lockstep)
-        measurements = NewestFrame(session, self.keys.meas, self.decoder, keep_all=lockstep)
+        self.sink = ZenohControls(session, self.keys, lossless=lockstep)
+        measurements = ZenohSamples(session, self.keys, self.decoder, lockstep)
         emulator = PeerWatch(session, self.keys.alive("emulator"))
         events = session.declare_subscriber(self.keys.event, self._on_event)
         warm_up_kernels(o.addon)
@@ -300,13 +264,13 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         events.undeclare()
         measurements.undeclare()
 
-    def _session_fed(self, session: zenoh.Session, source: PdcInput | UdpSource) -> None:
-        """Fed by a PMU stream or UDP datagrams: every data frame or datagram is a sample,
-        answered as it arrives (lockstep and real time alike: the source paces the loop);
-        the control goes out over Zenoh (PDC) or as a datagram (UDP)."""
+    def _session_fed(self, session: zenoh.Session, source: SampleSource) -> None:
+        """Fed by a transport (a PMU stream, UDP datagrams): every data frame or datagram is
+        a sample, answered as it arrives (lockstep and real time alike: the source paces the
+        loop); the control goes to the source's own sink (a datagram) or over Zenoh (PDC)."""
         o = self.options
-        self.ctrl_pub = realtime_publisher(session, self.keys.ctrl,
-                                           lossless=o.mode == "lockstep")
+        self.sink = source.sink() or ZenohControls(session, self.keys,
+                                                   lossless=o.mode == "lockstep")
         emulator = PeerWatch(session, self.keys.alive("emulator"))
         events = session.declare_subscriber(self.keys.event, self._on_event)
         warm_up_kernels(o.addon)
@@ -317,18 +281,12 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
             source.close()
             events.undeclare()
             if isinstance(exc, ConnectionError):
-                raise PeerMissingError(f"PDC: {exc}") from None
+                raise PeerMissingError(f"{source.label}: {exc}") from None
             raise
         self._go_realtime()
         token = session.liveliness().declare_token(self.keys.alive("controller"))
-        if isinstance(source, PdcInput):
-            assert source.config is not None, "open() waits for the configuration"
-            feed = (f"the C37.118 stream at {o.pdc} (IDCODE {source.idcode}, "
-                    f"{source.config.rate} frames/s, signal {o.pdc_signal})")
-        else:
-            feed = f"UDP datagrams on {o.udp_listen}, controls to {o.udp_send}"
-        print(f"controller: {o.mode}, fed by {feed}, deadline {o.deadline * 1e3:g} ms",
-              flush=True)
+        print(f"controller: {o.mode}, fed by {source.feed()}, deadline "
+              f"{o.deadline * 1e3:g} ms", flush=True)
         self.started_ns = time.monotonic_ns()
         try:
             self._run_fed(source, emulator)
@@ -337,14 +295,14 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
             token.undeclare()
             events.undeclare()
 
-    def _run_fed(self, source: PdcInput | UdpSource, emulator: PeerWatch) -> None:
+    def _run_fed(self, source: SampleSource, emulator: PeerWatch) -> None:
         last = time.monotonic_ns()
         deadline_ns = self.options.deadline * 1e9
         while not (self.stop.is_set() or self.emulator_stopped.is_set() or
                    self._duration_over()):
             try:
                 frames = source.samples(0.05)
-            except PdcClosedError as exc:
+            except SourceClosedError as exc:
                 print(f"controller: {exc}; stopping", flush=True)
                 self.silent_stop = True
                 return
@@ -449,61 +407,24 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
             self._maybe_flush()
 
     # --- real time: wake -> take the sample -> answer -> follow the plant's phase ---------
-    def _run_realtime(self, measurements: NewestFrame, emulator: PeerWatch) -> None:
-        grid = self._phase_grid(measurements, emulator)
+    def _run_realtime(self, measurements: ZenohSamples, emulator: PeerWatch) -> None:
+        o = self.options
+        grid = measurements.phase_grid(o.ts, o.deadline,
+                                       lambda: self._over(emulator, measurements))
         while grid is not None and not self._over(emulator, measurements):
             late = grid.clock.wait()
             woke = grid.clock.deadline_ns()
             self.timing["wake_jitter"].add(late / 1e3)
             self.cycles += 1
-            frame = self._sample_of(grid, measurements, woke)
+            frame, missed = measurements.sample_of(grid, woke)
+            self.late_samples += missed
             if frame is None or frame.seq <= grid.used_seq:
                 self.stale += 1
             else:
                 grid.used_seq = frame.seq
                 self._cycle(frame, late, woke, grid.deadline_ns)
-            self._follow_phase(grid, measurements.newest_sample, woke + _LEAD_NS)
+            self.rephases += measurements.follow_phase(grid, woke)
             self._maybe_flush()
-
-    def _phase_grid(self, measurements: NewestFrame, emulator: PeerWatch) -> _Grid | None:
-        """The grid: wake SAMPLE_LEAD_S before the emulator publishes a sample measurement
-        (same host: the same monotonic clock), then wait for that very frame. None when the
-        run ended before a first sample came."""
-        first = measurements.newest_sample
-        while first is None and not self._over(emulator, measurements):
-            time.sleep(0.0005)  # phase on a sample instant of the plant
-            first = measurements.newest_sample
-        if first is None:
-            return None
-        o = self.options
-        ts_ns = round(o.ts * 1e9)
-        clock = PacingClock(o.ts)
-        periods = (time.monotonic_ns() - first.send_ns) // ts_ns + 1
-        clock.start(first.send_ns - _LEAD_NS + (periods - 1) * ts_ns)
-        return _Grid(clock, ts_ns, round(o.deadline * SAMPLE_WAIT_SHARE * 1e9),
-                     o.deadline * 1e9)
-
-    def _sample_of(self, grid: _Grid, measurements: NewestFrame, woke: int) -> Frame | None:
-        """This period's sample frame, waited for; or, late, the newest frame there is."""
-        # this period's sample frame: sent after the middle of the previous period
-        since_ns = woke + _LEAD_NS - grid.ts_ns // 2
-
-        def sampled() -> bool:
-            frame = measurements.newest_sample
-            return frame is not None and frame.send_ns >= since_ns
-
-        if measurements.wait_until(sampled, woke + grid.wait_ns):
-            return measurements.newest_sample
-        self.late_samples += 1
-        frame = measurements.newest  # no sample in time: the newest there is
-        if (frame is None or frame.seq <= grid.used_seq) and measurements.wait_until(
-                sampled, woke + grid.ts_ns // 2):
-            # nothing newer (a plant that publishes only its samples): answer the late
-            # sample late, a counted deadline miss, rather than skip it (a skipped sample
-            # shifts the identifier's history: the SISO plant diverged after about 30 s of
-            # host stalls that way)
-            frame = measurements.newest_sample
-        return frame
 
     def _cycle(self, frame: Frame, late_ns: int, woke_ns: int, deadline_ns: float) -> None:
         start = time.monotonic_ns()
@@ -515,23 +436,6 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         self.deadline.add(published - woke_ns > deadline_ns)
         self.telemetry.add("timing/controller", frame.plant_time, self.wall_s(start),
                            (late_ns / 1e3, age_us, (computed - start) / 1e3))
-
-    def _follow_phase(self, grid: _Grid, sample: Frame | None, expected_ns: int) -> None:
-        """Keep the grid on the plant's sample instants: an emulator that re-anchored after
-        an overrun (or a restarted one) publishes them at another phase of the period; the
-        grid moves later by that offset (modulo Ts), counted in ``rephases``, once two
-        sample frames in a row show the same offset. One late frame (the emulator woke late
-        on a busy host) moved the grid by its lateness and the next, on time, by the rest of
-        the period: that sample was then answered a whole period late (a CPU hog on each
-        core: 26-94 re-phases in 10 s of the SISO plant, which diverged)."""
-        if sample is None:
-            return
-        shift = phase_shift_ns(sample.send_ns, expected_ns, grid.ts_ns, _TOLERANCE_NS)
-        confirmed = shift and grid.offset_ns and abs(shift - grid.offset_ns) <= _TOLERANCE_NS
-        if confirmed:
-            grid.clock.shift(shift)
-            self.rephases += 1
-        grid.offset_ns = 0 if confirmed else shift
 
     def _maybe_flush(self) -> None:
         """Once a second, right after a cycle's control went out (the next sample is most of
@@ -557,8 +461,8 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
             "stopped_by": self.stop.signal_name or ("emulator silent" if self.silent_stop
                                                     else "end"),
             "realtime_warnings": self.warnings,
-            "pdc": None if self.pdc is None else self.pdc.counters(),
-            "udp": None if self.udp is None else self.udp.counters(),
+            **{name: None if source is None else source.counters()
+               for name, source in self.sources.items()},
         }
 
     def _addon_summary(self) -> dict | None:
