@@ -1,7 +1,7 @@
 """This machine's platform floor: what ``make bench`` measured a bare paced loop to get here,
 kept for the run verdicts (``bridge.summary``) to judge a run's overruns against.
 
-``record_floor`` stores ``tools.bench.suite.platform_floor()``'s dict, with when and on which
+``record_floor`` stores ``tools.bench.floor.platform_floor()``'s dict, with when and on which
 host, in a per-user, per-machine file: ``$XDG_CACHE_HOME/upfc-hil/platform-floor-<host>.json``
 (``~/.cache`` without ``XDG_CACHE_HOME``), or the file ``UPFC_HIL_FLOOR_FILE`` names (tests
 point it at a temporary folder, never at the real cache). ``last_floor`` reads it back, or
@@ -18,7 +18,7 @@ from bridge.stats import OutputError, write_json
 
 FLOOR_FILE_ENV = "UPFC_HIL_FLOOR_FILE"
 FLOOR_LATE_KEY = "late_over_500_us"
-"""The floor's count of late wake-ups (``tools.bench.suite.FLOOR_LATE_US``)."""
+"""The floor's count of late wake-ups (``tools.bench.floor.FLOOR_LATE_US``)."""
 
 
 def floor_path() -> Path:

@@ -20,7 +20,7 @@ def test_bench_reports_percentiles_and_speedup():
 
 
 def test_platform_floor_counts_every_wakeup_of_the_bare_loop():
-    from tools.bench.suite import FLOOR_LATE_US, platform_floor
+    from tools.bench.floor import FLOOR_LATE_US, platform_floor
 
     floor = platform_floor(0.5, cpu=0)
     assert floor["wakeups"] == 500

@@ -13,14 +13,13 @@ from PIL import Image
 from bridge.telemetry import Telemetry, default_blueprint
 from bridge.wire import SAMPLE_TIME_S
 from emulator.scenarios import load_scenario
+from tools.cli.view import add_arguments, run
 from tools.drivers.batch import simulate
 from tools.recordings.view import (
     ViewError,
-    add_arguments,
     find_recordings,
     headless_viewer,
     open_viewer,
-    run,
     screenshot,
     screenshot_available,
 )

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from bridge.c37118 import CMD_CFG2, CMD_ON, MIN_FRAME, TYPE_DATA, encode_command
+from tools.bench.floor import FLOOR_LATE_US, platform_floor
 
 CLIENTS = 3
 RATE = 50
@@ -106,8 +107,6 @@ def pmu_bench(seconds: float = 30.0, rounds: int = 4) -> dict:
     The ratios are of the medians over each case's runs; ``plain_spread`` (the largest over
     the smallest p50 and p99 among the runs without the PMU) is what the same setting varies
     by from run to run on this machine, the ratio's noise."""
-    from tools.bench.suite import FLOOR_LATE_US, platform_floor
-
     floor = platform_floor(seconds)
     late = f"late_over_{FLOOR_LATE_US:g}_us"
     runs: list[dict[str, Any]] = []

@@ -12,7 +12,6 @@ then a filled numba cache.
 """
 
 import gc
-import json
 import os
 import platform
 import subprocess
@@ -29,6 +28,13 @@ from controller import SelfTuningController
 from controller.identifier import BETA_MODES, crls_update, fill_regressor
 from controller.pole_shift import TIE_BREAKS, pole_shift_control
 from emulator.scenarios import builtin
+from tools.bench.floor import (
+    FLOOR_LATE_US,
+    RT_PRIORITY,
+    platform_floor,
+    steal_jiffies,
+    steal_since,
+)
 from tools.drivers.batch import make_plant, simulate
 from tools.harness.numpy_reference import NumpySelfTuning
 from tools.studies.siso import SisoCase, run_siso
@@ -173,49 +179,9 @@ def jit_bench() -> dict:
             "within_target": times[0] <= JIT_TARGET_COLD_S and times[1] <= JIT_TARGET_WARM_S}
 
 
-RT_PRIORITY = 80
 HIL_DEADLINE_S = 0.002
 HIL_PINGPONG_S = 10.0
 """How long the ping-pong paced at the controller's period runs (one round trip per Ts)."""
-
-
-FLOOR_LATE_US = 500.0
-"""A bare loop's wake-up this late would have cost a 1 ms plant step its deadline."""
-
-
-def _steal_jiffies() -> dict[str, int]:
-    """Time the hypervisor ran something else on each virtual CPU (/proc/stat's steal)."""
-    out = {}
-    for line in Path("/proc/stat").read_text().splitlines():
-        fields = line.split()
-        if fields[0].startswith("cpu") and fields[0] != "cpu":
-            out[fields[0]] = int(fields[8])
-    return out
-
-
-def _steal_since(before: dict[str, int]) -> dict[str, float]:
-    """Steal time in ms per virtual CPU since ``before``."""
-    tick_ms = 1e3 / os.sysconf("SC_CLK_TCK")
-    return {cpu: (v - before.get(cpu, 0)) * tick_ms for cpu, v in _steal_jiffies().items()}
-
-
-def platform_floor(seconds: float, cpu: int = 0, period_s: float = 1e-3) -> dict:
-    """What this machine gives a paced loop with nothing else in it: a bare 1 ms PacingClock
-    loop (SCHED_FIFO, pinned, idle CPUs held awake) in a child process, and the hypervisor's
-    steal time meanwhile. The HIL targets cannot be better than this floor."""
-    steps = round(seconds / period_s)
-    before = _steal_jiffies()
-    done = subprocess.run([sys.executable, "-m", "tools.bench.floor", str(RT_PRIORITY), str(cpu),
-                           str(period_s), str(steps)], capture_output=True, text=True,
-                          check=True, timeout=seconds + 120)
-    found = json.loads(done.stdout.strip().splitlines()[-1])
-    late = np.array(found["late_us"])
-    return {"cpu": cpu, "seconds": seconds, "period_s": period_s, "wakeups": int(late.size),
-            f"late_over_{FLOOR_LATE_US:g}_us": int((late > FLOOR_LATE_US).sum()),
-            "wake_late_us": {"p99_us": float(np.percentile(late, 99)),
-                             "p99.9_us": float(np.percentile(late, 99.9)),
-                             "max_us": float(late.max())},
-            "steal_ms": _steal_since(before), "realtime_warnings": found["warnings"]}
 
 
 def _hil_figures(out) -> dict:
@@ -266,7 +232,7 @@ def hil_bench(duration: float = 60.0) -> dict:
             if case == "loaded":
                 busy = subprocess.Popen([sys.executable, "-m", "tools.bench.busy", "1",
                                          str(duration + 30)])
-            before = _steal_jiffies()
+            before = steal_jiffies()
             try:
                 code = run_pair("I-A", duration, out, extra_emulator=[*rt, "--cpu", "0"],
                                 extra_controller=[*rt, "--cpu", "1", "--deadline",
@@ -275,7 +241,7 @@ def hil_bench(duration: float = 60.0) -> dict:
                 if busy is not None:
                     busy.kill()
                     busy.wait()
-            result[case] = {"exit_code": code, "steal_ms": _steal_since(before),
+            result[case] = {"exit_code": code, "steal_ms": steal_since(before),
                             **_hil_figures(out)}
     idle = result["idle"]
     if "error" in idle:

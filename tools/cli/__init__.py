@@ -2,7 +2,7 @@
 
 Each command module holds ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``; its
 options are named as its flags. A new command is one module and one line in ``COMMANDS``.
-Most live here; ``report`` and ``view`` are their own tools' modules, which hold all three.
+Most live here; ``report`` is its own tool's module, which holds all three.
 """
 
 import argparse
@@ -25,7 +25,7 @@ COMMANDS = (
     ("repair", "tools.cli.repair"),
     ("hostile", "tools.cli.hostile"),
     ("report", "tools.analysis.report"),
-    ("view", "tools.recordings.view"),
+    ("view", "tools.cli.view"),
 )
 """(command, module) in the order ``--help`` lists them."""
 

@@ -11,7 +11,6 @@ blueprint's views.
 Every viewer started here binds 127.0.0.1: Rerun's default bind is 0.0.0.0.
 """
 
-import argparse
 import contextlib
 import ctypes.util
 import os
@@ -29,7 +28,6 @@ import rerun_cli
 from rerun.experimental import ViewerClient, ViewerState
 
 from bridge.telemetry import PLANT_TIME, default_blueprint
-from tools.cli.arguments import positive_float
 from tools.drivers.pair import free_port
 
 LOOPBACK = "127.0.0.1"
@@ -235,29 +233,3 @@ def screenshot(run_dir: Path, png_path: Path, *, width: int = 1920, height: int 
     png_path.parent.mkdir(parents=True, exist_ok=True)
     png_path.write_bytes(previous)
     return png_path
-
-
-HELP = ("open a run folder's recordings in the Rerun viewer, or save a screenshot of "
-        "them")
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The ``view`` subcommand's arguments (``tools.cli`` registers the command)."""
-    parser.add_argument("run_dir", type=Path, help="run folder: its *.rrd are opened together")
-    how = parser.add_mutually_exclusive_group()
-    how.add_argument("--screenshot", type=Path, metavar="FILE.png",
-                     help="render in a headless viewer (needs a Vulkan driver, e.g. Mesa's "
-                          "llvmpipe) and save the picture instead of opening a window")
-    how.add_argument("--web", action="store_true",
-                     help=f"serve the web viewer on http://{LOOPBACK}:9090 instead of a window")
-    parser.add_argument("--timeout", type=positive_float, default=60.0,
-                        help="seconds the screenshot may take (60)")
-
-
-def run(args: argparse.Namespace) -> int:
-    """Dispatch ``upfc-hil view``."""
-    if args.screenshot is not None:
-        path = screenshot(args.run_dir, args.screenshot, timeout_s=args.timeout)
-        print(f"wrote {path}")
-        return 0
-    return open_viewer(args.run_dir, web=args.web)
