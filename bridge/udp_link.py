@@ -21,7 +21,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from bridge.endpoints import parse_endpoint
+from bridge.endpoints import family, parse_endpoint
 from bridge.udp_layout import REJECT_REASONS, DatagramError, Layout
 
 CONTROLLER_SIGNALS = ("sample", "time", "y", "y_ref", "u_applied")
@@ -80,8 +80,10 @@ class UdpLink:
         """Bind and receive (ValueError when the address cannot be bound)."""
         host, port = parse_endpoint(self.listen, "udp")
         self.target = parse_endpoint(self.send_to, "udp")
-        sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET,
-                             socket.SOCK_DGRAM)
+        if family(host) != family(self.target[0]):
+            raise ValueError(f"UDP: {self.listen} and {self.send_to} are of different address "
+                             f"families (IPv4 and IPv6): one socket sends and receives")
+        sock = socket.socket(family(host), socket.SOCK_DGRAM)
         try:
             sock.bind((host, port))
         except OSError as exc:

@@ -81,7 +81,7 @@ from bridge.c37118 import (
     fracsec_word,
     stamp_parts,
 )
-from bridge.endpoints import parse_endpoint
+from bridge.endpoints import family, format_endpoint, parse_endpoint
 from bridge.wire import SAMPLE_TIME_S
 from emulator.network import S_BASE_MVA, SERIES_NODE
 
@@ -267,18 +267,21 @@ class PmuServer:
         self._freq_state = [(math.nan, NOMINAL_HZ, -1) for _ in self.config.blocks]
         self.counts = PmuCounts()
 
+    @property
+    def address(self) -> str:
+        """Where it listens, ``tcp/HOST:PORT`` (the port bound once started)."""
+        return format_endpoint("tcp", self.host, self.port)
+
     # --- the loop's side ---------------------------------------------------------------
     def start(self) -> None:
         """Bind and serve (ValueError when the address cannot be bound)."""
-        family = socket.AF_INET6 if ":" in self.host else socket.AF_INET
-        sock = socket.socket(family, socket.SOCK_STREAM)
+        sock = socket.socket(family(self.host), socket.SOCK_STREAM)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             sock.bind((self.host, self.port))
         except OSError as exc:
             sock.close()
-            raise ValueError(f"PMU: cannot listen on tcp/{self.host}:{self.port}: "
-                             f"{exc.strerror}") from exc
+            raise ValueError(f"PMU: cannot listen on {self.address}: {exc.strerror}") from exc
         sock.listen(MAX_CLIENTS)
         sock.setblocking(False)
         self.port = sock.getsockname()[1]
@@ -313,7 +316,7 @@ class PmuServer:
 
     def counters(self) -> dict:
         c = asdict(self.counts)
-        return {"address": f"tcp/{self.host}:{self.port}", "idcode": self.config.idcode,
+        return {"address": self.address, "idcode": self.config.idcode,
                 "rate": self.config.rate, "epoch_us": self.epoch_us,
                 "clients_now": len(self._clients), **c,
                 "rejected_total": sum(c["rejected"].values())}
