@@ -302,16 +302,14 @@ def _openssl(*args: str) -> None:
         raise SecurityError(f"openssl {args[0]} failed: {done.stderr.strip()[-300:]}")
 
 
-def make_certificates(folder: Path | str, hosts: tuple[str, ...] = ("127.0.0.1", "localhost"),
-                      roles: tuple[str, ...] = ROLES, days: int = 365,
-                      overwrite: bool = False) -> dict[str, TlsFiles]:
-    """A private CA and one certificate per role (CN ``upfc-hil-<role>``, the ``hosts`` as
-    subject alternative names, server and client use) in ``folder`` (made 0700): ``ca.pem``,
-    ``<role>.pem``, ``<role>.key`` (0600). The CA key is destroyed once they are signed, so
-    nobody can issue another; make a new set to add a host. Every certificate names every
-    host: any role may be the one that listens."""
+def make_pki(folder: Path | str, hosts: tuple[str, ...], identities: Mapping[str, str],
+             days: int = 365, overwrite: bool = False) -> None:
+    """A private CA and one certificate per identity (``{file stem: common name}``, the
+    ``hosts`` as subject alternative names, server and client use) in ``folder`` (made 0700):
+    ``ca.pem``, ``<stem>.pem``, ``<stem>.key`` (0600). The CA key is destroyed once they are
+    signed, so nobody can issue another; make a new set to add a host."""
     folder = Path(folder)
-    names = ["ca.pem"] + [f"{r}{ext}" for r in map(_check_role, roles) for ext in (".pem", ".key")]
+    names = ["ca.pem"] + [f"{stem}{ext}" for stem in identities for ext in (".pem", ".key")]
     if not overwrite and any((folder / n).exists() for n in names):
         raise SecurityError(f"{folder} already holds certificates; pass overwrite=True")
     san = _san(tuple(hosts))
@@ -326,29 +324,42 @@ def make_certificates(folder: Path | str, hosts: tuple[str, ...] = ("127.0.0.1",
         (tmp / "leaf.cnf").write_text(
             "basicConstraints=critical,CA:FALSE\nkeyUsage=critical,digitalSignature\n"
             f"extendedKeyUsage=serverAuth,clientAuth\nsubjectAltName={san}\n")
-        for role in roles:
-            _openssl("req", "-new", *ec, "-keyout", str(tmp / f"{role}.key"), "-out",
-                     str(tmp / f"{role}.csr"), "-subj", f"/CN={common_name(role)}")
-            _openssl("x509", "-req", "-in", str(tmp / f"{role}.csr"), "-CA",
+        for stem, cn in identities.items():
+            _openssl("req", "-new", *ec, "-keyout", str(tmp / f"{stem}.key"), "-out",
+                     str(tmp / f"{stem}.csr"), "-subj", f"/CN={cn}")
+            _openssl("x509", "-req", "-in", str(tmp / f"{stem}.csr"), "-CA",
                      str(tmp / "ca.pem"), "-CAkey", str(tmp / "ca.key"), "-set_serial",
                      f"0x{secrets.token_hex(16)}", "-days", str(days), "-extfile",
-                     str(tmp / "leaf.cnf"), "-out", str(tmp / f"{role}.pem"))
-            (tmp / f"{role}.key").chmod(0o600)
+                     str(tmp / "leaf.cnf"), "-out", str(tmp / f"{stem}.pem"))
+            (tmp / f"{stem}.key").chmod(0o600)
         for name in names:
             os.replace(tmp / name, folder / name)
+
+
+def make_certificates(folder: Path | str, hosts: tuple[str, ...] = ("127.0.0.1", "localhost"),
+                      roles: tuple[str, ...] = ROLES, days: int = 365,
+                      overwrite: bool = False) -> dict[str, TlsFiles]:
+    """The run's certificates (``make_pki``): one per role, CN ``upfc-hil-<role>``. Every
+    certificate names every host: any role may be the one that listens."""
+    make_pki(folder, hosts, {role: common_name(role) for role in roles}, days, overwrite)
     return {role: tls_files(folder, role) for role in roles}
 
 
-def tls_files(folder: Path | str, role: str) -> TlsFiles:
-    """``role``'s files in a folder made by ``make_certificates`` (the key must be 0600)."""
+def pki_files(folder: Path | str, stem: str) -> TlsFiles:
+    """The files of identity ``stem`` in a folder made by ``make_pki`` (the key must be
+    0600)."""
     folder = Path(folder)
-    files = TlsFiles(folder / "ca.pem", folder / f"{_check_role(role)}.pem",
-                     folder / f"{role}.key")
+    files = TlsFiles(folder / "ca.pem", folder / f"{stem}.pem", folder / f"{stem}.key")
     for path in (files.ca, files.certificate):
         if not path.is_file():
-            raise SecurityError(f"TLS: {path} is missing (make it with make_certificates)")
+            raise SecurityError(f"TLS: {path} is missing (upfc-hil keys makes it)")
     _check_private(files.private_key, "TLS private key")
     return files
+
+
+def tls_files(folder: Path | str, role: str) -> TlsFiles:
+    """``role``'s files in a folder made by ``make_certificates``."""
+    return pki_files(folder, _check_role(role))
 
 
 # ---------------------------------------------------------------------------------------

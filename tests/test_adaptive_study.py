@@ -16,6 +16,7 @@ from tools.studies.adaptive import (
     run_study,
     window_rms,
 )
+from tools.studies.engine import EngineSpec
 
 
 def testwindow_rms_takes_the_mean_of_the_last_five_seconds_as_the_level():
@@ -72,7 +73,7 @@ def test_a_small_study_end_to_end(tmp_path):
     study = replace(AdaptiveStudy(), p78_mw=(300.0,), tie_km=(250.0, 800.0),
                     disturbances=("A",), quiet_s=(1.0,), seeds=(1,),
                     settings=("pi", "pi+st"), open_line=False, warm_start_seeds=None)
-    result = run_study(tmp_path, study, workers=2, progress=False)
+    result = run_study(tmp_path, study, EngineSpec(workers=2, progress=False))
     data = json.loads((tmp_path / "adaptive.json").read_text())
     assert [c["p78_mw"] for c in data["meta"]["conditions"]] == [300.0]  # 800 km: no flow
     assert data["meta"]["skipped"][0]["tie_km"] == 800.0
@@ -91,5 +92,5 @@ def test_a_small_study_end_to_end(tmp_path):
     text = (tmp_path / "adaptive.md").read_text()
     assert "## Every case that counts" in text and "| pi+st |" in text
     assert (tmp_path / "adaptive.csv").read_text().count("\n") == 3
-    assert [p.name for p in result["figures"]] == ["adaptive-rms-ratio.png",
+    assert [p.name for p in result.figures] == ["adaptive-rms-ratio.png",
                                                    "adaptive-damping-ratio.png"]

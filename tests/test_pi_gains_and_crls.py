@@ -10,6 +10,7 @@ from emulator.two_area import SOFT_GAINS, TABLE_IV_GAINS, TwoAreaPlant
 from tools.cli import main
 from tools.studies.adaptive import AdaptiveStudy, law_modes
 from tools.studies.crls import VARIANTS, crls_study
+from tools.studies.engine import EngineSpec
 from tools.studies.pi_gains import _off_but, inter_area, markdown, variants
 
 
@@ -41,14 +42,15 @@ def test_the_ac_bus_loop_raises_the_frequency_and_table_iv_is_unstable_at_condit
 
 
 def test_rls_against_crls_smoke(tmp_path):
-    result = crls_study(tmp_path, ["II-C"], duration_s=10.0, workers=2, progress=False)
-    table = {t["variant"]: t for t in result["table"]}
+    result = crls_study(tmp_path, ["II-C"], duration_s=10.0,
+                        engine=EngineSpec(workers=2, progress=False))
+    table = {t["variant"]: t for t in result.table}
     assert set(table) == set(VARIANTS)
     # after commissioning the constraint cuts nothing here: the two identifiers are the same
     assert all(t["constrained"] == 0 for t in table.values())
     assert table["crls"]["rms_ratio"] == table["rls"]["rms_ratio"] < 0.9
     assert table["crls, no guard"]["updates"] > table["crls"]["updates"]  # nothing held
-    assert result["figure"] is None  # Fig. 5 is drawn for I-A
+    assert result.figure is None  # Fig. 5 is drawn for I-A
     assert "| II-C | crls |" in (tmp_path / "crls.md").read_text()
     assert json.loads((tmp_path / "crls.json").read_text())["summary"]["crls"]
 

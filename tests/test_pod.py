@@ -3,6 +3,7 @@ residue tuning against the packaged parameters and the nonlinear plant."""
 
 import cmath
 import math
+from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -54,21 +55,21 @@ def test_tune_pod_is_the_packaged_pod_and_says_whether_it_reached_the_target():
     """On the Table IV plant the residue method's best stable POD at II damps 14.6 % by the
     eigenvalues, short of the 15 % target: the tuning says so and picks that POD."""
     result = tune_pod("II")
-    damping = result["closed_loop"]["damping_ratio"]
-    assert result["target_met"] == (damping >= DEFAULT_TARGET)
-    assert damping > 0.14 and result["closed_loop"]["max_abs_z"] < 1.0
-    assert result["open_loop"]["damping_ratio"] < 0.08, "pi alone damps the mode little"
+    damping = result.closed_loop["damping_ratio"]
+    assert result.target_met == (damping >= DEFAULT_TARGET)
+    assert damping > 0.14 and result.closed_loop["max_abs_z"] < 1.0
+    assert result.open_loop["damping_ratio"] < 0.08, "pi alone damps the mode little"
     packaged = load_params()
-    for name, value in result["params"].items():
+    for name, value in asdict(result.params).items():
         assert getattr(packaged, name) == pytest.approx(value, rel=1e-9), name
 
 
 def test_an_unreachable_target_gives_the_best_stable_pod_and_says_so():
     result = tune_pod("II", target=0.9)
-    assert not result["target_met"]
-    best = result["closed_loop"]["damping_ratio"]
-    assert 0.14 < best < 0.9 and result["closed_loop"]["max_abs_z"] < 1.0
-    assert result["params"]["k"] >= load_params().k
+    assert not result.target_met
+    best = result.closed_loop["damping_ratio"]
+    assert 0.14 < best < 0.9 and result.closed_loop["max_abs_z"] < 1.0
+    assert result.params.k >= load_params().k
 
 
 def test_the_tuned_pod_damps_the_nonlinear_plant_as_its_eigenvalues_say():
@@ -76,7 +77,7 @@ def test_the_tuned_pod_damps_the_nonlinear_plant_as_its_eigenvalues_say():
     scenario = builtin("II-C")
     result = simulate(scenario, "pi+pod", duration=20.0)
     row = inter_area_row(StudyRun("II-C", "pi+pod", "pi+pod"), scenario, result)
-    assert row["damping_ratio"] == pytest.approx(tune_pod("II")["closed_loop"]["damping_ratio"],
+    assert row["damping_ratio"] == pytest.approx(tune_pod("II").closed_loop["damping_ratio"],
                                                  abs=0.01)
     assert result.summary["st_counters"]["law_failures"] == {"raised": 0, "non_finite": 0,
                                                              "slow": 0}

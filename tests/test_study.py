@@ -1,6 +1,7 @@
 """Studies: Table II over batch runs, the PI simplex, and the ringdown against the model."""
 
 import json
+from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -21,6 +22,7 @@ from tools.cli import main
 from tools.drivers.batch import SimulationResult
 from tools.studies.commission import commission, fit_arx
 from tools.studies.delay import delay_margin
+from tools.studies.engine import EngineSpec
 from tools.studies.runs import ORDER_MARGIN, analysis_window
 from tools.studies.table2 import assess, table2
 from tools.studies.tune_pi import itae, load_tuned_gains, tune_pi
@@ -50,7 +52,8 @@ def test_ringdown_of_a_small_disturbance_agrees_with_the_linearised_modes(condit
 
 
 def test_table2_smoke_writes_every_output(tmp_path):
-    result = table2(tmp_path, scenarios=["II-C"], duration_s=10.0, workers=2, progress=False)
+    result = table2(tmp_path, scenarios=["II-C"], duration_s=10.0,
+                    engine=EngineSpec(workers=2, progress=False))
     rows = json.loads((tmp_path / "table2.json").read_text())
     assert [r["setting"] for r in rows] == ["none", "pi", "pi+st", "pi-soft", "pi+st-frozen",
                                             "pi+st-fixed", "pi+st-spec", "pi+pod"]
@@ -81,9 +84,9 @@ def test_table2_smoke_writes_every_output(tmp_path):
     text = (tmp_path / "table2.md").read_text()
     assert "| II | II-C |" in text and "0.44 / 5.1" in text and "## Targets" in text
     assert "Fig. 13 and control effort" in text and "eig / Prony" in text
-    names = sorted(p.name for p in result["figures"])
+    names = sorted(p.name for p in result.figures)
     assert names == ["fig17-II-C.png"]
-    assert all(p.stat().st_size > 10_000 for p in result["figures"])
+    assert all(p.stat().st_size > 10_000 for p in result.figures)
 
 
 def _rows(z: dict[str, tuple[float, float, float]]) -> list[dict]:
@@ -131,14 +134,14 @@ def test_tune_pi_improves_its_objective(tmp_path):
     seen = []
     result = tune_pi("II", ["kp_p", "ki_p"], duration_s=4.0, max_evals=6,
                      progress=lambda n, value, gains: seen.append(value))
-    assert result["runs"] == ["II-C", "II-D"]
-    assert result["evaluations"] == len(seen) >= 6
-    assert result["tuned_objective"] <= result["initial_objective"]
-    assert result["initial_objective"] == seen[0]
-    assert set(result["tuned_gains"]) == {"kp_p", "ki_p"}
+    assert result.runs == ["II-C", "II-D"]
+    assert result.evaluations == len(seen) >= 6
+    assert result.tuned_objective <= result.initial_objective
+    assert result.initial_objective == seen[0]
+    assert set(result.tuned_gains) == {"kp_p", "ki_p"}
     path = tmp_path / "tune-pi.json"
-    path.write_text(json.dumps(result))
-    assert load_tuned_gains(path) == result["tuned_gains"]
+    path.write_text(json.dumps(asdict(result)))
+    assert load_tuned_gains(path) == result.tuned_gains
 
 
 def test_bad_study_input_is_a_clear_error(tmp_path, capsys):
@@ -190,13 +193,14 @@ def test_the_spec_column_replaces_the_whole_profile():
 
 
 def test_delay_margin_study_smoke(tmp_path):
-    result = delay_margin(tmp_path, "I-A", [0.0, 0.02], duration_s=10.0, workers=2,
-                          progress=False)
-    assert [r["delay_s"] for r in result["rows"]] == [0.0, 0.02]
-    undelayed = result["rows"][0]
-    assert undelayed["damping_ratio"] > result["pi_damping_ratio"] + 0.03
-    assert result["margin_s"] in (0.0, 0.02)
+    result = delay_margin(tmp_path, "I-A", [0.0, 0.02], duration_s=10.0,
+                          engine=EngineSpec(workers=2, progress=False))
+    assert [r["delay_s"] for r in result.rows] == [0.0, 0.02]
+    undelayed = result.rows[0]
+    assert undelayed["damping_ratio"] > result.pi_damping_ratio + 0.03
+    assert result.margin_s in (0.0, 0.02)
+    assert json.loads((tmp_path / "delay-margin.json").read_text()) == asdict(result)
     assert (tmp_path / "delay-margin.md").read_text().count("| 20 |") == 1
     assert (tmp_path / "delay-margin.png").stat().st_size > 10_000
     with pytest.raises(ValueError, match="non-negative"):
-        delay_margin(tmp_path, "I-A", [-0.1], progress=False)
+        delay_margin(tmp_path, "I-A", [-0.1])

@@ -14,6 +14,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from tools.studies import sweep as sweep_module
+from tools.studies.engine import EngineSpec
 from tools.studies.runs import StudyRun, study_row
 from tools.studies.sweep import evaluate_point, read_journal, run_sweep
 from tools.studies.sweep_spec import (
@@ -124,7 +125,7 @@ def _figures(rows):
 
 def test_a_sweep_writes_its_table_and_resumes(tmp_path):
     spec = parse_spec(SMALL)
-    first = run_sweep(spec, tmp_path, workers=2, progress=False)
+    first = run_sweep(spec, tmp_path, EngineSpec(workers=2, progress=False))
     assert first.ran == 8 and not first.interrupted
     table = pq.read_table(tmp_path / "sweep.parquet").to_pylist()
     assert [r["key"] for r in table] == [p.key for p in points(spec, table[0]["version"])]
@@ -137,11 +138,11 @@ def test_a_sweep_writes_its_table_and_resumes(tmp_path):
                 r["p78_rms_mw"] / baseline[(r["p78_mw"], r["tie_km"])])
     assert (tmp_path / "sweep.csv").read_text().count("\n") == 9
     assert (tmp_path / "figures" / "heatmap-damping_ratio-pi.png").stat().st_size > 0
-    again = run_sweep(spec, tmp_path, workers=2, progress=False)
+    again = run_sweep(spec, tmp_path, EngineSpec(workers=2, progress=False))
     assert again.ran == 0
     assert _figures(again.rows) == _figures(first.rows)
     wider = parse_spec({**SMALL, "axes": {**SMALL["axes"], "tie_km": [250, 400, 600]}})
-    resumed = run_sweep(wider, tmp_path, workers=2, progress=False)
+    resumed = run_sweep(wider, tmp_path, EngineSpec(workers=2, progress=False))
     assert resumed.ran == 4 and len(resumed.rows) == 12
     assert {k: v for k, v in _figures(resumed.rows).items() if k in _figures(first.rows)} \
         == _figures(first.rows)
@@ -153,7 +154,7 @@ def test_a_lost_point_is_run_again(tmp_path):
     (tmp_path / "points.jsonl").write_text(
         json.dumps({"key": point.key, "status": "lost", "reason": "KilledWorker"}) + "\n"
         + '{"key": "cut sh')
-    assert run_sweep(spec, tmp_path, workers=1, progress=False).ran == 1
+    assert run_sweep(spec, tmp_path, EngineSpec(workers=1, progress=False)).ran == 1
     assert read_journal(tmp_path)[point.key]["status"] == "ok"
 
 
@@ -191,7 +192,8 @@ def test_ctrl_c_keeps_the_finished_points_and_the_next_call_runs_the_rest(tmp_pa
                                         if r["status"] in ("ok", "failed")}
     rest = run_sweep(parse_spec({"axes": {"p78_mw": {"min": 200, "max": 400, "num": 12},
                                           "setting": ["pi", "pi+st-warm"]},
-                                 "run": {"window_s": 20.0}}), out, workers=2, progress=False)
+                                 "run": {"window_s": 20.0}}), out,
+                     EngineSpec(workers=2, progress=False))
     assert rest.ran == 24 - len(kept)
     assert len(rest.rows) == 24
     assert {r["key"]: r["wall_s"] for r in rest.rows if r["key"] in {k["key"] for k in kept}} \
@@ -225,8 +227,9 @@ def test_a_sweep_on_a_separate_scheduler_gives_the_embedded_results(tmp_path):
         with Client(address, timeout="60s") as client:
             client.wait_for_workers(2, timeout=120)
         spec = parse_spec(SMALL)
-        remote = run_sweep(spec, tmp_path / "remote", scheduler=address, progress=False)
-        embedded = run_sweep(spec, tmp_path / "embedded", workers=2, progress=False)
+        remote = run_sweep(spec, tmp_path / "remote",
+                           EngineSpec(scheduler=address, progress=False))
+        embedded = run_sweep(spec, tmp_path / "embedded", EngineSpec(workers=2, progress=False))
         assert remote.ran == embedded.ran == 8
         assert _figures(remote.rows) == _figures(embedded.rows)
         assert len({r["worker"] for r in remote.rows}) == 2, "both workers took points"
@@ -246,7 +249,7 @@ def test_a_worker_of_another_version_is_refused():
 
     with pytest.raises(engine.VersionMismatchError, match=r"the client 0\.0\.0-other"):
         engine.check_version("0.0.0-other")
-    client_side = engine.Engine(workers=1, progress=False)
+    client_side = engine.Engine(engine.EngineSpec(workers=1, progress=False))
     client_side.version = "0.0.0-other"  # the workers run the installed version
     with pytest.raises(engine.VersionMismatchError, match="1 of 1 workers run another"):
         client_side.__enter__()

@@ -370,15 +370,16 @@ TABLE2_TARGET_S = 300.0
 
 def study_bench() -> dict:
     """Wall time of the whole Table II study, writing every output, in a scratch folder."""
+    from tools.studies.engine import EngineSpec
     from tools.studies.table2 import table2
 
     with tempfile.TemporaryDirectory() as scratch:
         started = time.perf_counter()
-        result = table2(Path(scratch), progress=False)
+        result = table2(Path(scratch), engine=EngineSpec(progress=False))
         wall = time.perf_counter() - started
-    return {"runs": len(result["rows"]), "wall_s": wall, "target_s": TABLE2_TARGET_S,
+    return {"runs": len(result.rows), "wall_s": wall, "target_s": TABLE2_TARGET_S,
             "meets_target": wall <= TABLE2_TARGET_S,
-            "target_met_by_the_damping": result["verdict"]["target_met"]}
+            "target_met_by_the_damping": result.verdict["target_met"]}
 
 
 ADDON_TRACE = {"name": "bench-addon", "condition": {"p78_mw": 210, "tie_km": 400},
@@ -466,12 +467,13 @@ def adaptive_bench() -> dict:
     """The reduced adaptive study (``upfc-hil study adaptive --quick``), timed, in a scratch
     folder; the whole study's wall time is in its own output (adaptive.md)."""
     from tools.studies.adaptive import reduced, run_study
+    from tools.studies.engine import EngineSpec
 
     with tempfile.TemporaryDirectory() as scratch:
         started = time.perf_counter()
-        result = run_study(Path(scratch), reduced(), progress=False)
+        result = run_study(Path(scratch), reduced(), EngineSpec(progress=False))
         wall = time.perf_counter() - started
-    summary = result["summary"]
+    summary = result.summary
     return {"study": "reduced: 210 and 300 MW over 400 km, A, quiet 1 and 20 s, seed 1",
             "wall_s": wall, "cases": summary["cases"],
             "pi+st": summary["pi+st"], "oracle": summary["oracle"],

@@ -9,7 +9,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from tools.studies.engine import Engine, package_version, warm_kernels
+from tools.studies.engine import Engine, EngineSpec, package_version, warm_kernels
 from tools.studies.runs import StudyRun, study_row
 from tools.studies.sweep import evaluate_point, run_sweep
 from tools.studies.sweep_spec import DEFAULT_PARAMS, SweepPoint, parse_spec, points
@@ -73,12 +73,12 @@ def sweep_throughput(n_points: int = 300, single_repeats: int = 12) -> dict:
     every = points(spec, package_version())
     step = max(1, len(every) // single_repeats)
     sample = every[::step][:single_repeats]
-    with Engine(workers=1, progress=False) as one:
+    with Engine(EngineSpec(workers=1, progress=False)) as one:
         singles = [r["wall_s"] for r in one.map(evaluate_point, sample, "single points")]
     single_s = statistics.median(singles)
     cores = os.cpu_count() or 1
     with tempfile.TemporaryDirectory() as scratch:
-        result = run_sweep(spec, Path(scratch), progress=False)
+        result = run_sweep(spec, Path(scratch), EngineSpec(progress=False))
     walls = [r["wall_s"] for r in result.rows]
     throughput = len(result.rows) / result.wall_s
     bound = cores / single_s

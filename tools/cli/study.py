@@ -4,9 +4,13 @@ import argparse
 import dataclasses
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from emulator.scenarios import TABLE_I
 from tools.cli.arguments import json_object, positive_float, positive_int, writable_dir
+
+if TYPE_CHECKING:
+    from tools.studies.engine import EngineSpec
 
 HELP = "the paper's studies over batch runs"
 
@@ -18,7 +22,21 @@ def _add_engine(parser: argparse.ArgumentParser) -> None:
                        help="worker processes of the embedded Dask cluster (default: cores)")
     where.add_argument("--scheduler", metavar="tcp://HOST:8786",
                        help="run on an existing Dask cluster instead (its workers need this "
-                            "package's version installed; README: Studies on a cluster)")
+                            "package's version installed; README: Studies on a cluster); "
+                            "tls://HOST:8786 with --scheduler-tls, IPv6 as tcp://[::1]:8786")
+    parser.add_argument("--scheduler-tls", type=Path, metavar="DIR",
+                        help="the tls:// scheduler's CA and this client's certificate and key: "
+                             "DIR/ca.pem, DIR/dask.pem, DIR/dask.key (upfc-hil keys --out KEYS "
+                             "makes them in KEYS/dask)")
+
+
+def _engine(args: argparse.Namespace) -> "EngineSpec":
+    """The one engine of a study's command line (its --workers or --scheduler, its
+    certificates, and --quiet)."""
+    from tools.studies.engine import EngineSpec, dask_tls_files
+
+    tls = dask_tls_files(args.scheduler_tls) if args.scheduler_tls else None
+    return EngineSpec(args.workers, args.scheduler, tls, progress=not args.quiet)
 
 
 def _add_sweep(parser: argparse.ArgumentParser) -> None:
@@ -41,7 +59,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
     if args.dry_run:
         print(format_estimate(estimate(spec, out, args.workers)))
         return 0
-    result = run_sweep(spec, out, args.workers, args.scheduler, progress=not args.quiet)
+    result = run_sweep(spec, out, _engine(args))
     print(summary_text(result, spec))
     failed = sum(r["status"] != "ok" for r in result.rows)
     print(f"{len(result.rows)} points ({result.ran} run now, {failed} failed, reasons in the "
@@ -81,12 +99,11 @@ def _run_table2(args: argparse.Namespace) -> int:
     addon_config(args.st_params or {})  # a bad override fails before any worker starts
     out = writable_dir(args.out)
     result = table2(out, scenarios=args.runs.split(","), duration_s=args.duration, dt=args.dt,
-                    tuned_gains=tuned, st_params=args.st_params, workers=args.workers,
-                    progress=not args.quiet, scheduler=args.scheduler)
+                    tuned_gains=tuned, st_params=args.st_params, engine=_engine(args))
     print((out / "table2.md").read_text(), end="")
     print(f"wrote {out / 'table2.md'}, table2.csv, table2.json, "
-          f"{len(result['figures'])} figures in {out / 'figures'}, runs in {out / 'runs'} "
-          f"({result['meta']['wall_s']:.0f} s)")
+          f"{len(result.figures)} figures in {out / 'figures'}, runs in {out / 'runs'} "
+          f"({result.meta['wall_s']:.0f} s)")
     return 0
 
 
@@ -115,10 +132,11 @@ def _run_tune_pi(args: argparse.Namespace) -> int:
                   + "  ".join(f"{k}={v:.4g}" for k, v in gains.items()), flush=True)
 
     result = tune_pi(args.condition, args.gains.split(","), args.duration, args.dt,
-                     args.max_evals, progress, workers=args.workers, scheduler=args.scheduler)
+                     args.max_evals, progress, engine=_engine(args))
     path = out / "tune-pi.json"
-    path.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps({k: result[k] for k in ("initial_gains", "initial_objective",
+    fields = dataclasses.asdict(result)
+    path.write_text(json.dumps(fields, indent=2) + "\n")
+    print(json.dumps({k: fields[k] for k in ("initial_gains", "initial_objective",
                                               "tuned_gains", "tuned_objective", "evaluations",
                                               "wall_s")}, indent=2))
     print(f"wrote {path} (use: upfc-hil study table2 --tuned-gains {path})")
@@ -137,19 +155,19 @@ def _add_tune_pod(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_tune_pod(args: argparse.Namespace) -> int:
-    from controller.pod import PodParams, save_params
+    from controller.pod import save_params
     from tools.studies.tune_pod import tune_pod
 
     out = writable_dir(args.out)
     result = tune_pod(args.condition, args.target, t_w=args.washout)
-    path = save_params(PodParams(**result["params"]), out / "pod.json",
-                       made_by="upfc-hil study tune-pod",
-                       **{k: v for k, v in result.items() if k != "params"})
-    print(json.dumps({k: result[k] for k in ("params", "open_loop", "residue",
+    fields = dataclasses.asdict(result)
+    path = save_params(result.params, out / "pod.json", made_by="upfc-hil study tune-pod",
+                       **{k: v for k, v in fields.items() if k != "params"})
+    print(json.dumps({k: fields[k] for k in ("params", "open_loop", "residue",
                                               "compensation_deg", "closed_loop",
                                               "target_met")}, indent=2))
     print(f"wrote {path} (use: --law pod --law-param file=\"{path}\")")
-    return 0 if result["target_met"] else 1
+    return 0 if result.target_met else 1
 
 
 def _add_delay(parser: argparse.ArgumentParser) -> None:
@@ -172,12 +190,11 @@ def _run_delay(args: argparse.Namespace) -> int:
 
     out = writable_dir(args.out)
     delays = np.arange(0.0, args.max + 1e-9, args.step)
-    result = delay_margin(out, args.scenario, delays, args.duration, args.workers,
-                          progress=not args.quiet, path=args.path,
-                          scheduler=args.scheduler)
+    result = delay_margin(out, args.scenario, delays, args.duration, path=args.path,
+                          engine=_engine(args))
     print((out / "delay-margin.md").read_text())
     print(f"wrote {out / 'delay-margin.md'}, delay-margin.json, delay-margin.png")
-    return 0 if result["margin_s"] is not None else 1
+    return 0 if result.margin_s is not None else 1
 
 
 def _add_commission(parser: argparse.ArgumentParser) -> None:
@@ -256,12 +273,11 @@ def _run_adaptive(args: argparse.Namespace) -> int:
         addon_config(args.st_params)  # a bad override fails before any worker starts
         study = dataclasses.replace(study, addon=tuple(sorted(args.st_params.items())))
     out = writable_dir(args.out)
-    result = run_study(out, study, workers=args.workers, progress=not args.quiet,
-                       scheduler=args.scheduler)
+    result = run_study(out, study, _engine(args))
     print((out / "adaptive.md").read_text(), end="")
     print(f"wrote {out / 'adaptive.md'}, adaptive.json, adaptive.csv and "
-          f"{len(result['figures'])} figures in {out / 'figures'} "
-          f"({result['meta']['wall_s'] / 60:.1f} min)")
+          f"{len(result.figures)} figures in {out / 'figures'} "
+          f"({result.meta['wall_s'] / 60:.1f} min)")
     return 0
 
 
@@ -276,7 +292,7 @@ def _run_pi_gains(args: argparse.Namespace) -> int:
     from tools.studies.pi_gains import pi_gains
 
     out = writable_dir(args.out)
-    pi_gains(out, args.workers, not args.quiet, args.scheduler)
+    pi_gains(out, _engine(args))
     print((out / "pi-gains.md").read_text(), end="")
     print(f"wrote {out / 'pi-gains.md'}, pi-gains.json")
     return 0
@@ -292,8 +308,7 @@ def _run_crls(args: argparse.Namespace) -> int:
     from tools.studies.crls import crls_study
 
     out = writable_dir(args.out)
-    crls_study(out, args.runs.split(","), args.duration, args.workers, not args.quiet,
-               args.scheduler)
+    crls_study(out, args.runs.split(","), args.duration, _engine(args))
     print((out / "crls.md").read_text(), end="")
     print(f"wrote {out / 'crls.md'}, crls.json")
     return 0

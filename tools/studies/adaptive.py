@@ -53,7 +53,7 @@ from tools.analysis.figures import pyplot
 from tools.analysis.ringdown import RingdownError, analyse, dominant_mode
 from tools.drivers.batch import SATURATED
 from tools.drivers.stepping import Recorder, advance, study_addon
-from tools.studies.engine import Engine
+from tools.studies.engine import EMBEDDED, Engine, EngineSpec
 from tools.studies.runs import INTER_AREA_BAND_HZ
 
 SETTINGS = ("pi", "pi+st-fixed", "pi+st-spec", "pi+st-frozen", "pi+st", "pi+st-warm", "oracle",
@@ -305,10 +305,19 @@ def _oracle_worker(args: tuple[Condition, float, dict]) -> dict:
     return oracle_model(condition, dt, addon=addon)
 
 
-def run_study(out: Path, study: AdaptiveStudy = AdaptiveStudy(), workers: int | None = None,
-              progress: bool = True, scheduler: str | None = None) -> dict:
-    """Run the study into ``out``: adaptive.{json,csv,md} and figures/ (on the embedded
-    cluster of ``workers`` processes, or the Dask cluster at ``scheduler``)."""
+@dataclass(frozen=True)
+class AdaptiveResult:
+    """What ``run_study`` wrote, for its caller: the summary and meta (adaptive.json) and
+    the figures' paths."""
+
+    summary: dict
+    meta: dict
+    figures: list[Path]
+
+
+def run_study(out: Path, study: AdaptiveStudy = AdaptiveStudy(),
+              engine: EngineSpec = EMBEDDED) -> AdaptiveResult:
+    """Run the study into ``out`` on ``engine``: adaptive.{json,csv,md} and figures/."""
     started = time.perf_counter()
     found, skipped, growth, modes = conditions(study)
     models = {"warm": warm_model(), "oracle": {}}
@@ -317,24 +326,24 @@ def run_study(out: Path, study: AdaptiveStudy = AdaptiveStudy(), workers: int | 
              for open_line in ((False, True) if study.open_line else (False,))]
     # the longest tasks first, so that the workers finish together
     tasks.sort(key=lambda t: (t.open_line, t.setting == "pi"))
-    with Engine(workers, scheduler, progress) as engine:
-        n_workers = engine.n_workers
+    with Engine(engine) as running:
+        n_workers = running.n_workers
         if "oracle" in study.settings:
-            fitted = engine.map(_oracle_worker, [(c, study.dt, dict(study.addon))
+            fitted = running.map(_oracle_worker, [(c, study.dt, dict(study.addon))
                                                  for c in found],
                                 f"{len(found)} oracle commissionings")
             models["oracle"] = {c.name: model for c, model in zip(found, fitted, strict=True)}
         opened = {} if not study.open_line else dict(zip(
             (c.name for c in found),
-            engine.map(_opened_worker, [(c, study.dt) for c in found],
+            running.map(_opened_worker, [(c, study.dt) for c in found],
                        f"{len(found)} plants linearised after 7-8b opened"), strict=True))
-        rows = [row for rows in engine.map(_worker, [(task, models) for task in tasks],
+        rows = [row for rows in running.map(_worker, [(task, models) for task in tasks],
                                            f"{len(tasks)} runs")
                 for row in rows]
         rows.sort(key=lambda r: (r["p78_mw"], r["tie_km"], r["disturbance"], r["quiet_s"],
                                  r["seed"], SETTINGS.index(r["setting"])))
         warm = None if study.warm_start_seeds is None else warm_start(
-            engine, study.warm_start_seeds)
+            running, study.warm_start_seeds)
     unstable = [(c.p78_mw, c.tie_km) for c in found if growth[c.name] > PI_UNSTABLE]
     summary = assess(rows, study)
     summary["law_modes"] = law_modes(rows, found, modes, opened, study)
@@ -356,7 +365,7 @@ def run_study(out: Path, study: AdaptiveStudy = AdaptiveStudy(), workers: int | 
     _write_csv(rows, out / "adaptive.csv")
     (out / "adaptive.md").write_text(markdown(summary, meta, table))
     figures = write_figures(out, rows, summary, study)
-    return {"summary": summary, "meta": meta, "figures": figures}
+    return AdaptiveResult(summary, meta, figures)
 
 
 def _median(values: list) -> float | None:

@@ -13,12 +13,14 @@ the add-on's limit; and the paper's Fig. 5, the identified a-parameters through 
 
 import json
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from emulator.scenarios import TABLE_I, load_scenario
 from tools.analysis.figures import pyplot
+from tools.studies.engine import EMBEDDED, EngineSpec
 from tools.studies.runs import DEFAULT_DURATION_S, StudyRun, run_all
 from tools.studies.table2 import load_run
 
@@ -36,9 +38,18 @@ VARIANTS: dict[str, dict[str, object]] = {
 FIGURE_RUN = "I-A"
 
 
+@dataclass(frozen=True)
+class CrlsResult:
+    """The study's table and summary (crls.json) and its figure (None without I-A)."""
+
+    table: list[dict]
+    summary: dict
+    figure: Path | None
+
+
 def crls_study(out: Path, scenarios: Sequence[str] = TABLE_I,
-               duration_s: float = DEFAULT_DURATION_S, workers: int | None = None,
-               progress: bool = True, scheduler: str | None = None) -> dict:
+               duration_s: float = DEFAULT_DURATION_S,
+               engine: EngineSpec = EMBEDDED) -> CrlsResult:
     """Run the study into ``out``: crls.{json,md} and the figure; returns the table."""
     for name in scenarios:
         load_scenario(name)
@@ -47,7 +58,7 @@ def crls_study(out: Path, scenarios: Sequence[str] = TABLE_I,
                       warm=True,
                       out=str(out / "runs" / name / label) if name == FIGURE_RUN else None)
              for name in scenarios for label, v in VARIANTS.items()]
-    rows = run_all(runs, workers, progress, scheduler)
+    rows = run_all(runs, engine)
     pi = {r["condition"] + "-" + r["disturbance"]: r for r in rows if r["setting"] == "pi"}
     table = []
     for r in rows:
@@ -74,7 +85,7 @@ def crls_study(out: Path, scenarios: Sequence[str] = TABLE_I,
                                                "duration_s": duration_s}, indent=2) + "\n")
     (out / "crls.md").write_text(markdown(table, summary))
     figure = _figure(out) if FIGURE_RUN in scenarios else None
-    return {"table": table, "summary": summary, "figure": figure}
+    return CrlsResult(table, summary, figure)
 
 
 def markdown(table: list[dict], summary: dict) -> str:

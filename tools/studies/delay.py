@@ -3,22 +3,40 @@ delay (``upfc-hil study delay``)."""
 
 import json
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from emulator.scenarios import load_scenario
 from tools.analysis.figures import pyplot
+from tools.studies.engine import EMBEDDED, EngineSpec
 from tools.studies.runs import DEFAULT_DURATION_S, ORDER_MARGIN, StudyRun, run_all, yes_no
 
 DELAY_PATHS = ("control", "measurement")
 
 
+@dataclass(frozen=True)
+class DelayMargin:
+    """The study's result, field for field delay-margin.json."""
+
+    scenario: str
+    path: str
+    pi_damping_ratio: float | None
+    pi_p78_rms_mw: float
+    rows: list[dict]
+    """Per delay tried: the pi+st run's figures, ``damps_better``, ``rms_not_worse``."""
+    margin_s: float | None
+    """The delay margin by the damping ratio (None: not even at the first delay)."""
+    margin_rms_s: float | None
+    largest_tried_s: float
+    duration_s: float
+
+
 def delay_margin(out: Path, scenario: str = "I-A",
                  delays: Sequence[float] | np.ndarray | None = None,
-                 duration_s: float = DEFAULT_DURATION_S, workers: int | None = None,
-                 progress: bool = True, path: str = "control",
-                 scheduler: str | None = None) -> dict:
+                 duration_s: float = DEFAULT_DURATION_S, path: str = "control",
+                 engine: EngineSpec = EMBEDDED) -> DelayMargin:
     """The add-on's delay margin: the largest added control delay up to which pi+st still
     damps the inter-area mode better than pi (by more than ORDER_MARGIN) at every delay tried.
     The paper's "communication delays" future work; writes delay-margin.{json,md,png}."""
@@ -34,7 +52,7 @@ def delay_margin(out: Path, scenario: str = "I-A",
         StudyRun(scenario, "pi+st", f"pi+st@{d:g}", duration_s, warm=True,
                  delay_s=d if control else 0.0, meas_delay_s=0.0 if control else d)
         for d in delays]
-    rows = run_all(runs, workers, progress, scheduler)
+    rows = run_all(runs, engine)
     pi = rows[0]["damping_ratio"]
     by_delay = [{"delay_s": d, **{k: r[k] for k in ("freq_hz", "damping_ratio", "p78_rms_mw",
                                                     "completed", "note")}}
@@ -82,7 +100,7 @@ def delay_margin(out: Path, scenario: str = "I-A",
     fig.tight_layout()
     fig.savefig(out / "delay-margin.png", dpi=100)
     plt.close(fig)
-    return result
+    return DelayMargin(**result)
 
 
 def _last_holding(rows: list[dict], key: str) -> float | None:

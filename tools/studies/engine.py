@@ -3,12 +3,14 @@ single-threaded worker process per core) or on an existing cluster (``--schedule
 
 One code path for every study (Table II, the delay margin, the adaptive study, tune-pi's
 evaluations, the sweeps): ``Engine.map`` runs a picklable function over picklable items and
-gives the results back in the items' order, with a progress bar and its ETA. Workers are
-checked before the first task: a worker with another version of this package is refused
-(its results would not be this version's), and each worker loads every numba kernel a batch
-run calls before its first task (``WarmKernels``), so no task pays for that. The numba
-cache is each worker host's own: workers inherit ``NUMBA_CACHE_DIR`` where one is set, or
-numba caches beside the installed sources on that host."""
+gives the results back in the items' order, with a progress bar and its ETA. A study is
+given one ``EngineSpec`` (where its runs run: the embedded cluster's size, or the scheduler
+and its TLS certificates, and whether to draw the progress bar) and opens its ``Engine``
+from it. Workers are checked before the first task: a worker with another version of this
+package is refused (its results would not be this version's), and each worker loads every
+numba kernel a batch run calls before its first task (``WarmKernels``), so no task pays for
+that. The numba cache is each worker host's own: workers inherit ``NUMBA_CACHE_DIR`` where one
+is set, or numba caches beside the installed sources on that host."""
 
 import functools
 import importlib.metadata
@@ -16,12 +18,20 @@ import logging
 import os
 import warnings
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+import dask.config
 from distributed import WorkerPlugin
+from distributed.security import Security
+
+from bridge.security import TlsFiles, make_pki, pki_files
 
 PACKAGE = "upfc-hil"
+DASK_IDENTITY = "dask"
+"""The file stem of the Dask cluster's certificate (``upfc-hil keys`` makes DIR/dask/)."""
 
 
 class EngineError(RuntimeError):
@@ -88,18 +98,65 @@ def _checked(fn: Callable[[Any], Any], version: str, item: Any) -> Any:
     return fn(item)
 
 
-class Engine:
-    """A Dask client on a LocalCluster of ``workers`` processes (default: one per core) or on
-    the cluster at ``scheduler``; use it as a context manager."""
+def make_dask_certificates(folder: Path | str, hosts: tuple[str, ...]) -> TlsFiles:
+    """A CA of the Dask cluster's own and one certificate the scheduler, its workers and the
+    clients all use (Dask checks the CA, not the host name): ``ca.pem``, ``dask.pem``,
+    ``dask.key`` in ``folder``. Not the run's CA: a cluster certificate copied to every
+    worker host must not be a run's identity."""
+    make_pki(folder, hosts, {DASK_IDENTITY: "upfc-hil-dask"})
+    return dask_tls_files(folder)
 
-    def __init__(self, workers: int | None = None, scheduler: str | None = None,
-                 progress: bool = True) -> None:
-        if workers is not None and scheduler is not None:
+
+def dask_tls_files(folder: Path | str) -> TlsFiles:
+    """The Dask certificate files in ``folder`` (``make_dask_certificates``)."""
+    return pki_files(folder, DASK_IDENTITY)
+
+
+@dataclass(frozen=True)
+class EngineSpec:
+    """Where a study's batch runs run, given once and passed to every study: the embedded
+    LocalCluster of ``workers`` processes (default: one per core), or the cluster at
+    ``scheduler`` (a ``tls://`` one with ``tls``'s certificates, or with Dask's own
+    ``distributed.comm.tls`` configuration); ``progress`` draws the progress bar."""
+
+    workers: int | None = None
+    scheduler: str | None = None
+    tls: TlsFiles | None = None
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.workers is not None and self.scheduler is not None:
             raise EngineError("--workers sizes the embedded cluster; an existing cluster "
                               "(--scheduler) has the workers it has")
-        self.workers = workers or os.cpu_count() or 1
-        self.scheduler = scheduler
-        self.progress = progress
+        encrypted = (self.scheduler or "").startswith("tls://")
+        if self.tls is not None and not encrypted:
+            raise EngineError(f"certificates (--scheduler-tls) are for a tls:// scheduler, "
+                              f"not {self.scheduler or 'the embedded cluster'}")
+        if (encrypted and self.tls is None
+                and not dask.config.get("distributed.comm.tls.ca-file", None)):
+            raise EngineError(f"the scheduler at {self.scheduler} takes TLS: give its "
+                              f"certificates with --scheduler-tls DIR (upfc-hil keys --out "
+                              f"KEYS makes them in KEYS/dask) or in Dask's "
+                              f"distributed.comm.tls configuration")
+
+    def security(self) -> Security | None:
+        """The client's Dask security: TLS with ``tls``'s certificates, encryption required;
+        None leaves Dask's configuration in charge."""
+        if self.tls is None:
+            return None
+        return Security(tls_ca_file=str(self.tls.ca), tls_client_cert=str(self.tls.certificate),
+                        tls_client_key=str(self.tls.private_key), require_encryption=True)
+
+
+EMBEDDED = EngineSpec()
+"""The default engine: the embedded cluster, one worker per core, with a progress bar."""
+
+
+class Engine:
+    """A Dask client on the cluster ``spec`` names; use it as a context manager."""
+
+    def __init__(self, spec: EngineSpec = EMBEDDED) -> None:
+        self.spec = spec
         self.version = package_version()
         self._cluster: Any = None
         self._client: Any = None
@@ -108,20 +165,22 @@ class Engine:
         from distributed import Client, LocalCluster
 
         try:
-            if self.scheduler is None:
+            if self.spec.scheduler is None:
                 with warnings.catch_warnings():
                     # another cluster on the host has the default HTTP port: Dask takes another
                     warnings.filterwarnings("ignore", "Port .* is already in use")
                     self._cluster = LocalCluster(
-                        n_workers=self.workers, threads_per_worker=1, processes=True,
+                        n_workers=self.spec.workers or os.cpu_count() or 1,
+                        threads_per_worker=1, processes=True,
                         host="127.0.0.1", dashboard_address=None,
                         silence_logs=logging.CRITICAL)
                 self._client = Client(self._cluster)
             else:
-                self._client = Client(self.scheduler, timeout="20s")
-        except OSError as exc:
+                self._client = Client(self.spec.scheduler, timeout="20s",
+                                      security=self.spec.security())
+        except OSError as exc:  # refused TLS too: a certificate of another CA, or none
             self.close()
-            raise EngineError(f"cannot reach the Dask scheduler at {self.scheduler}: "
+            raise EngineError(f"cannot reach the Dask scheduler at {self.spec.scheduler}: "
                               f"{exc}") from None
         try:
             versions = self._client.run(package_version)
@@ -133,7 +192,7 @@ class Engine:
                     f"client ({self.version}): install {PACKAGE}=={self.version} on them "
                     f"and restart them")
             if not versions:
-                raise EngineError(f"the cluster at {self.scheduler} has no workers")
+                raise EngineError(f"the cluster at {self.spec.scheduler} has no workers")
             self._client.register_plugin(WarmKernels(self.version))
         except BaseException:
             self.close()
@@ -172,7 +231,7 @@ class Engine:
         columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                    TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
         try:
-            with Progress(*columns, disable=not self.progress) as bar:
+            with Progress(*columns, disable=not self.spec.progress) as bar:
                 job = bar.add_task(f"{description} on {self.n_workers} workers",
                                    total=len(items))
                 for future in as_completed(futures):
@@ -205,8 +264,7 @@ class Engine:
 
 
 def run_on_engine(fn: Callable[[Any], Any], items: Sequence[Any], description: str,
-                  workers: int | None = None, scheduler: str | None = None,
-                  progress: bool = True) -> list[Any]:
+                  engine: EngineSpec = EMBEDDED) -> list[Any]:
     """``Engine.map`` on an engine of its own: the studies that map once."""
-    with Engine(workers, scheduler, progress) as engine:
-        return engine.map(fn, items, description)
+    with Engine(engine) as running:
+        return running.map(fn, items, description)

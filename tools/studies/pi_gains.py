@@ -14,7 +14,7 @@ the series pairs swapped, the DC loop's output in degrees).
 import json
 import math
 import time
-from dataclasses import replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +24,7 @@ from emulator import dynamics as dyn
 from emulator.modes import electromechanical_modes, jacobian
 from emulator.scenarios import CONDITIONS
 from emulator.two_area import SOFT_GAINS, TABLE_IV_GAINS, TwoAreaPlant, UpfcModel
-from tools.studies.engine import Engine
+from tools.studies.engine import EMBEDDED, Engine, EngineSpec
 from tools.studies.table2 import PAPER_TABLE_II
 
 LOOPS = {"series q (P -> v_q)": ("kp_p", "ki_p"), "series d (Q -> v_d)": ("kp_q", "ki_q"),
@@ -89,18 +89,26 @@ def _worker(args: tuple[str, str, str, dict]) -> dict:
     return {"condition": condition, "variant": label, **inter_area(condition, setting, gains)}
 
 
-def pi_gains(out: Path, workers: int | None = None, progress: bool = True,
-             scheduler: str | None = None) -> dict:
+@dataclass(frozen=True)
+class PiGains:
+    """The analysis, field for field pi-gains.json."""
+
+    rows: list[dict]
+    table_iv: dict
+    soft: dict
+    wall_s: float
+
+
+def pi_gains(out: Path, engine: EngineSpec = EMBEDDED) -> PiGains:
     """Run the analysis into ``out``: pi-gains.{json,md}."""
     started = time.perf_counter()
     jobs = [(c, label, setting, gains) for c in CONDITIONS for label, setting, gains
             in variants()]
-    with Engine(workers, scheduler, progress) as engine:
-        rows = engine.map(_worker, jobs, f"{len(jobs)} linearisations")
+    with Engine(engine) as running:
+        rows = running.map(_worker, jobs, f"{len(jobs)} linearisations")
     out.mkdir(parents=True, exist_ok=True)
-    result = {"rows": rows, "table_iv": TABLE_IV_GAINS, "soft": SOFT_GAINS,
-              "wall_s": time.perf_counter() - started}
-    (out / "pi-gains.json").write_text(json.dumps(result, indent=2) + "\n")
+    result = PiGains(rows, TABLE_IV_GAINS, SOFT_GAINS, time.perf_counter() - started)
+    (out / "pi-gains.json").write_text(json.dumps(asdict(result), indent=2) + "\n")
     (out / "pi-gains.md").write_text(markdown(rows))
     return result
 

@@ -23,7 +23,7 @@ from tools.analysis.closed_loop import (
 )
 from tools.analysis.ringdown import RingdownError, analyse, dominant_mode
 from tools.drivers.batch import SimulationResult, make_plant, simulate, write_outputs
-from tools.studies.engine import run_on_engine
+from tools.studies.engine import EMBEDDED, EngineSpec, run_on_engine
 
 INTER_AREA_BAND_HZ = (0.3, 0.7)
 """Where the inter-area mode lies in every condition and setting (paper: 0.43-0.58 Hz; the
@@ -143,11 +143,9 @@ def _closed_loop(condition: str, run: StudyRun, result: SimulationResult) -> dic
             "max_abs_z": spectral_radius(z)}
 
 
-def run_all(runs: Sequence[StudyRun], workers: int | None = None,
-            progress: bool = True, scheduler: str | None = None) -> list[dict]:
+def run_all(runs: Sequence[StudyRun], engine: EngineSpec = EMBEDDED) -> list[dict]:
     """Rows of ``runs`` in order, computed on the study engine (``tools.studies.engine``)."""
-    return run_on_engine(study_row, runs, f"{len(runs)} batch runs", workers, scheduler,
-                         progress)
+    return run_on_engine(study_row, runs, f"{len(runs)} batch runs", engine)
 
 
 def write_csv(rows: list[dict], path: Path) -> None:

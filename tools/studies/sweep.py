@@ -32,7 +32,7 @@ from tools.analysis.ringdown import RingdownError, analyse, dominant_mode
 from tools.drivers.batch import SATURATED
 from tools.drivers.stepping import Recorder, advance, study_addon
 from tools.studies.adaptive import window_rms
-from tools.studies.engine import Engine, package_version, warm_kernels
+from tools.studies.engine import EMBEDDED, Engine, EngineSpec, package_version, warm_kernels
 from tools.studies.runs import INTER_AREA_BAND_HZ
 from tools.studies.sweep_spec import AXES, SweepPoint, SweepSpec, case_key, points
 
@@ -165,8 +165,7 @@ class SweepResult:
     paths: dict[str, Path]
 
 
-def run_sweep(spec: SweepSpec, out: Path, workers: int | None = None,
-              scheduler: str | None = None, progress: bool = True,
+def run_sweep(spec: SweepSpec, out: Path, engine: EngineSpec = EMBEDDED,
               on_row: Callable[[dict], None] | None = None) -> SweepResult:
     """Run the points of ``spec`` not done in ``out`` yet, then write the table and figures
     of every finished one. Ctrl-C stops the run and still writes them (``interrupted``)."""
@@ -196,9 +195,9 @@ def run_sweep(spec: SweepSpec, out: Path, workers: int | None = None,
                     on_row(row)
 
             try:
-                with Engine(workers, scheduler, progress) as engine:
-                    engine.map(evaluate_point, todo, f"{len(todo)} points", on_result=keep,
-                               errors="return")
+                with Engine(engine) as running:
+                    running.map(evaluate_point, todo, f"{len(todo)} points", on_result=keep,
+                                errors="return")
             except KeyboardInterrupt:
                 interrupted = True
     rows = with_ratios([done[p.key] for p in todo_all if p.key in done], spec.baseline)
@@ -206,8 +205,8 @@ def run_sweep(spec: SweepSpec, out: Path, workers: int | None = None,
     paths = write_table(rows, out)
     meta = {"spec": spec.source, "version": version, "points": len(todo_all),
             "finished": len(rows), "ran": ran, "failed": sum(r["status"] != "ok" for r in rows),
-            "interrupted": interrupted, "wall_s": wall, "scheduler": scheduler,
-            "workers": workers}
+            "interrupted": interrupted, "wall_s": wall,
+            "scheduler": engine.scheduler, "workers": engine.workers}
     (out / "sweep-meta.json").write_text(json.dumps(meta, indent=2) + "\n")
     paths["meta"] = out / "sweep-meta.json"
     if rows:

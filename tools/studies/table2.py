@@ -12,6 +12,7 @@ it stood at the end of the run."""
 import json
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,7 @@ from bridge.wire import SAMPLE_TIME_S
 from controller.profiles import WARM_MODEL_FILES
 from emulator.scenarios import TABLE_I, load_scenario
 from tools.analysis.figures import pyplot
+from tools.studies.engine import EMBEDDED, EngineSpec
 from tools.studies.runs import (
     DEFAULT_DURATION_S,
     INTER_AREA_BAND_HZ,
@@ -72,18 +74,28 @@ def table2_runs(out: Path | None, scenarios: Sequence[str] = TABLE_I,
             for name in scenarios for setting, label, gains, params in columns]
 
 
+@dataclass(frozen=True)
+class Table2Result:
+    """What ``table2`` wrote, for its caller: the rows (table2.json), the verdict and meta
+    (table2-meta.json) and the figures' paths."""
+
+    rows: list[dict]
+    verdict: dict
+    meta: dict
+    figures: list[Path]
+
+
 def table2(out: Path, scenarios: Sequence[str] = TABLE_I,
            duration_s: float = DEFAULT_DURATION_S, dt: float = 1e-3,
            tuned_gains: dict | None = None, st_params: dict | None = None,
-           workers: int | None = None, progress: bool = True,
-           scheduler: str | None = None) -> dict:
-    """Run the Table II study into ``out``: table2.{md,csv,json}, figures/, runs/ (on the
-    embedded cluster of ``workers`` processes, or the Dask cluster at ``scheduler``)."""
+           engine: EngineSpec = EMBEDDED) -> Table2Result:
+    """Run the Table II study into ``out`` on ``engine``: table2.{md,csv,json}, figures/,
+    runs/."""
     for name in scenarios:
         load_scenario(name)  # a bad name fails before any worker starts
     started = time.perf_counter()
     runs = table2_runs(out, scenarios, duration_s, dt, tuned_gains, st_params)
-    rows = run_all(runs, workers, progress, scheduler)
+    rows = run_all(runs, engine)
     wall = time.perf_counter() - started
     verdict = assess(rows)
     meta = {"scenarios": list(scenarios), "duration_s": duration_s, "dt": dt,
@@ -96,7 +108,7 @@ def table2(out: Path, scenarios: Sequence[str] = TABLE_I,
     write_csv(rows, out / "table2.csv")
     (out / "table2.md").write_text(table2_markdown(rows, verdict, meta))
     figures = write_figures(out, scenarios)
-    return {"rows": rows, "verdict": verdict, "meta": meta, "figures": figures}
+    return Table2Result(rows, verdict, meta, figures)
 
 
 def _damping(rows: list[dict], scenario: str, label: str) -> float | None:

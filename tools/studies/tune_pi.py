@@ -6,6 +6,7 @@ import json
 import math
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ import numpy as np
 from emulator.scenarios import TABLE_I, load_scenario
 from emulator.two_area import UpfcModel
 from tools.drivers.batch import SimulationResult, make_plant, simulate
-from tools.studies.engine import Engine
+from tools.studies.engine import EMBEDDED, Engine, EngineSpec
 from tools.studies.runs import upfc_model
 
 TUNABLE_GAINS = ("kp_p", "ki_p", "kp_q", "ki_q")
@@ -41,10 +42,28 @@ def run_itae(args: tuple[str, dict[str, float], float, float]) -> float:
     return itae(result, start) if result.summary["completed"] else 1e3
 
 
+@dataclass(frozen=True)
+class TunePiResult:
+    """The tuning, field for field tune-pi.json (``dataclasses.asdict`` writes it)."""
+
+    condition: str
+    runs: list[str]
+    objective: str
+    duration_s: float
+    initial_gains: dict[str, float]
+    initial_objective: float
+    tuned_gains: dict[str, float]
+    tuned_objective: float
+    evaluations: int
+    converged: bool
+    message: str
+    wall_s: float
+
+
 def tune_pi(condition: str = "II", names: Sequence[str] = TUNABLE_GAINS,
             duration_s: float = 15.0, dt: float = 1e-3, max_evals: int = 80,
             progress: Callable[[int, float, dict], None] | None = None,
-            workers: int | None = None, scheduler: str | None = None) -> dict:
+            engine: EngineSpec = EMBEDDED) -> TunePiResult:
     """Nelder-Mead over log10 of the series PI gains on the condition's Table I runs; each
     evaluation's runs go to the study engine together."""
     from scipy.optimize import minimize
@@ -64,7 +83,7 @@ def tune_pi(condition: str = "II", names: Sequence[str] = TUNABLE_GAINS,
     def objective(x: np.ndarray) -> float:
         gains = dict(zip(names, (10.0 ** np.clip(x, lo, hi)).tolist(), strict=True))
         runs = [(sc.name, gains, dt, duration_s) for sc in scenarios]
-        total: float = sum(engine.map(run_itae, runs, f"evaluation {len(evaluations) + 1}"))
+        total: float = sum(running.map(run_itae, runs, f"evaluation {len(evaluations) + 1}"))
         total += 1e3 * float(np.sum(np.abs(x - np.clip(x, lo, hi))))
         evaluations.append(total)
         if progress:
@@ -72,20 +91,21 @@ def tune_pi(condition: str = "II", names: Sequence[str] = TUNABLE_GAINS,
         return total
 
     started = time.perf_counter()
-    with Engine(workers, scheduler, progress=False) as engine:
+    # its own line per evaluation (``progress``) instead of a bar per evaluation
+    with Engine(replace(engine, progress=False)) as running:
         initial = objective(x0)
         best = minimize(objective, x0, method="Nelder-Mead",
                         options={"maxfev": max_evals, "xatol": 0.01, "fatol": 1e-4,
                                  "initial_simplex": _initial_simplex(x0)})
     tuned = dict(zip(names, (10.0 ** np.clip(best.x, lo, hi)).tolist(), strict=True))
-    return {"condition": condition, "runs": [s.name for s in scenarios],
-            "objective": "sum over the runs of integral (t - t_fault) |P78 - P78(t_fault)| dt "
-                         "(pu s^2), over a run of duration_s",
-            "duration_s": duration_s, "initial_gains": {n: getattr(default, n) for n in names},
-            "initial_objective": initial, "tuned_gains": tuned,
-            "tuned_objective": float(best.fun), "evaluations": len(evaluations),
-            "converged": bool(best.success), "message": str(best.message),
-            "wall_s": time.perf_counter() - started}
+    return TunePiResult(
+        condition=condition, runs=[s.name for s in scenarios],
+        objective="sum over the runs of integral (t - t_fault) |P78 - P78(t_fault)| dt "
+                  "(pu s^2), over a run of duration_s",
+        duration_s=duration_s, initial_gains={n: getattr(default, n) for n in names},
+        initial_objective=initial, tuned_gains=tuned, tuned_objective=float(best.fun),
+        evaluations=len(evaluations), converged=bool(best.success), message=str(best.message),
+        wall_s=time.perf_counter() - started)
 
 
 def _initial_simplex(x0: np.ndarray) -> np.ndarray:

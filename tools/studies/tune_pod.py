@@ -18,7 +18,7 @@ plant, as a utility would tune one.
 
 import math
 import time
-from dataclasses import asdict
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -40,6 +40,26 @@ MAX_STAGE_DEG = 60.0
 GAINS = np.logspace(-3, 1.5, 300)
 
 
+@dataclass(frozen=True)
+class TunePodResult:
+    """The tuned POD and what its eigenvalues say; its fields but ``params`` are what
+    pod.json keeps beside the parameters (``controller.pod.save_params``)."""
+
+    condition: str
+    target_damping: float
+    target_met: bool
+    params: PodParams
+    open_loop: dict
+    """The inter-area mode under pi: freq_hz, damping_ratio, participants."""
+    residue: dict
+    compensation_deg: float
+    gain_sign: float
+    closed_loop: dict
+    """The mode with the POD: freq_hz, damping_ratio, max_abs_z."""
+    gain_trace: list[dict]
+    wall_s: float
+
+
 def lead_lag(phase_rad: float, omega: float) -> tuple[float, float]:
     """(T1, T2) of one stage giving ``phase_rad`` at ``omega`` (its maximum there)."""
     s = math.sin(phase_rad)
@@ -59,7 +79,7 @@ def _damping(s: complex) -> float:
 
 
 def tune_pod(condition: str = "II", target: float = DEFAULT_TARGET, ts: float = SAMPLE_TIME_S,
-             t_w: float = WASHOUT_S, u_max: float = 0.55) -> dict:
+             t_w: float = WASHOUT_S, u_max: float = 0.55) -> TunePodResult:
     """The tuned POD's parameters and what its eigenvalues say (``DEFAULT_TARGET``)."""
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}; conditions: {list(CONDITIONS)}")
@@ -92,12 +112,11 @@ def tune_pod(condition: str = "II", target: float = DEFAULT_TARGET, ts: float = 
     pick = reaching[0] if reaching else max(stable, key=lambda t: t["damping_ratio"])
     params = PodParams(k=pick["k"], t_w=t_w, t1=t1, t2=t2, u_max=u_max, ts=ts)
     open_mode = lin["mode"]
-    return {"condition": condition, "target_damping": target, "target_met": bool(reaching),
-            "params": asdict(params),
-            "open_loop": {"freq_hz": open_mode.freq_hz, "damping_ratio": open_mode.damping_ratio,
-                          "participants": list(open_mode.participants)},
-            "residue": {"magnitude": abs(r), "angle_deg": math.degrees(math.atan2(r.imag,
-                                                                                  r.real))},
-            "compensation_deg": math.degrees(needed), "gain_sign": sign,
-            "closed_loop": {k: pick[k] for k in ("freq_hz", "damping_ratio", "max_abs_z")},
-            "gain_trace": trace[::10], "wall_s": time.perf_counter() - started}
+    return TunePodResult(
+        condition=condition, target_damping=target, target_met=bool(reaching), params=params,
+        open_loop={"freq_hz": open_mode.freq_hz, "damping_ratio": open_mode.damping_ratio,
+                   "participants": list(open_mode.participants)},
+        residue={"magnitude": abs(r), "angle_deg": math.degrees(math.atan2(r.imag, r.real))},
+        compensation_deg=math.degrees(needed), gain_sign=sign,
+        closed_loop={k: pick[k] for k in ("freq_hz", "damping_ratio", "max_abs_z")},
+        gain_trace=trace[::10], wall_s=time.perf_counter() - started)
