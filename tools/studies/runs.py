@@ -29,7 +29,7 @@ from tools.analysis.ringdown import (
     dominant_mode,
 )
 from tools.drivers.batch import SimulationResult, make_plant, simulate, write_outputs
-from tools.studies.engine import run_on_engine
+from tools.studies.engine import EMBEDDED, EngineSpec, run_on_engine
 
 DEFAULT_DURATION_S = 20.0
 ORDER_MARGIN = 0.001
@@ -139,11 +139,9 @@ def _closed_loop(condition: str, run: StudyRun, result: SimulationResult) -> dic
             "max_abs_z": spectral_radius(z)}
 
 
-def run_all(runs: Sequence[StudyRun], workers: int | None = None,
-            progress: bool = True, scheduler: str | None = None) -> list[dict]:
+def run_all(runs: Sequence[StudyRun], engine: EngineSpec = EMBEDDED) -> list[dict]:
     """Rows of ``runs`` in order, computed on the study engine (``tools.studies.engine``)."""
-    return run_on_engine(study_row, runs, f"{len(runs)} batch runs", workers, scheduler,
-                         progress)
+    return run_on_engine(study_row, runs, f"{len(runs)} batch runs", engine)
 
 
 def write_csv(rows: list[dict], path: Path) -> None:
