@@ -69,7 +69,7 @@ for _entity in (
     Entity("controller/validity", "Model validity (prediction error / signal)",
            (CONTROLLER, BATCH), ("model in service", "identifier's estimate")),
     Entity("plant/voltages", "V7 and V_dc (pu)", (EMULATOR, BATCH), ("V7", "V_dc")),
-    Entity("plant/speeds", "Generator speeds (pu)", (BATCH,), ("G1", "G2", "G3", "G4")),
+    Entity("plant/speeds", "Generator speeds (pu)", (EMULATOR, BATCH), ("G1", "G2", "G3", "G4")),
     Entity("timing/emulator", "Emulator timing (us)", (EMULATOR,),
            ("wake jitter", "compute", "loop latency")),
     Entity("timing/controller", "Controller timing (us)", (CONTROLLER,),

@@ -79,6 +79,9 @@ class Addon(Law, Protocol):
     run's summary."""
 
     @property
+    def status(self) -> str: ...
+
+    @property
     def status_code(self) -> int: ...
 
     @property

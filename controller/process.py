@@ -62,12 +62,11 @@ from bridge.wire import (
 )
 from controller import pod
 from controller.addon import SelfTuningAddon, load_model, save_model
-from controller.laws import GuardedLaw, law_choice, make_law
+from controller.laws import Addon, GuardedLaw, law_choice, make_law
 from controller.pdc import PdcOptions
 from controller.ports import ControlSink, SampleSource, SourceClosedError, Transport
 from controller.ports.zenoh_link import ZenohControls, ZenohSamples
 from controller.profiles import addon_overrides, make_addon
-from controller.self_tuning import SelfTuningController
 from controller.udp_source import ControllerUdpOptions
 
 SILENCE_S = 1.0
@@ -76,6 +75,9 @@ liveliness token, which a loaded machine can deliver late)."""
 STOP_EVENT_GRACE_S = 0.5
 """How long the stop event is awaited after the emulator went, before it counts as a crash."""
 TIMING = ("wake_jitter", "measurement_age", "compute", "publish")
+STATES_KEPT = 100
+"""State changes kept with their times for the run's summary (a run has a handful; a law
+flapping between two states is counted on, not kept)."""
 """The timing series, by their names in the stats file."""
 _CAPACITY = 1 << 20
 
@@ -159,11 +161,13 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         or the sample answered late)."""
         self.rephases = 0
         self.ctrl_seq = 0
-        self.ctl: SelfTuningAddon | SelfTuningController | GuardedLaw | None = None
+        self.ctl: Addon | None = None
         """Made for the plant's layout by its first measurement (``_controller_for``)."""
         self.layout = 0
         self.last_status = -1
         self.state_changes = 0
+        self.states: list[dict] = []
+        """The first ``STATES_KEPT`` state changes: plant time, state, the law's mode then."""
         self.silent_stop = False
         self.emulator_stopped = threading.Event()
         """The emulator ended its run (its stop event): not a restart to wait for."""
@@ -182,7 +186,7 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         return addon_overrides(layout, o.addon, o.u_limit, o.alpha_min, o.probe)
 
     def _controller_for(self, frame: Frame
-                        ) -> SelfTuningAddon | SelfTuningController | GuardedLaw:
+                        ) -> Addon:
         if self.ctl is None:
             self.layout = frame.layout
             o = self.options
@@ -211,13 +215,17 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
         self._log(ctl, frame.plant_time, wall_s, u, status)
         return computed, published
 
-    def _log(self, ctl: SelfTuningAddon | SelfTuningController | GuardedLaw, t: float,
+    def _log(self, ctl: Addon, t: float,
              wall_s: float, u: float, status: int) -> None:
         """The add-on's state into the recording (a change of state as an event)."""
         if status != self.last_status:
             self.last_status = status
             self.state_changes += 1
             self.telemetry.note("events/controller", t, wall_s, f"add-on: {ctl.status}")
+            if len(self.states) < STATES_KEPT:
+                self.states.append({"t": t, "status": ctl.status,
+                                    **dict(zip(("freq_hz", "damping_ratio"),
+                                               map(float, ctl.mode), strict=True))})
         if isinstance(ctl, GuardedLaw):
             for text in ctl.events():
                 self.telemetry.note("events/controller", t, wall_s, f"law: {text}")
@@ -473,7 +481,8 @@ class ControllerProcess(PacedProcess[ControllerOptions]):
             "layout": self.layout, "addon": o.addon if self.law is None else None,
             "law": None if self.law is None else {"law": self.law[0], "params": self.law[1]},
             "status": ctl.status,
-            "state_changes": self.state_changes, "counters": ctl.counters,
+            "state_changes": self.state_changes, "states": self.states,
+            "counters": ctl.counters,
             "theta": [float(v) for v in ctl.theta], "alpha": ctl.alpha,
             "mode": dict(zip(("freq_hz", "damping_ratio"), map(float, ctl.mode), strict=True)),
             "validity": [float(v) for v in ctl.validity],

@@ -37,6 +37,7 @@ import zenoh
 from bridge.clock import PacingClock
 from bridge.delay import DelayLine, DelayOptions
 from bridge.entities import EMULATOR, legends
+from bridge.run_folder import trajectory_columns, write_trajectory
 from bridge.runtime import (
     PacedProcess,
     PeerMissingError,
@@ -61,6 +62,7 @@ from bridge.wire import (
     SAMPLE_TIME_S,
     Frame,
     FrameDecoder,
+    steps_per_sample,
 )
 from emulator import dynamics as dyn
 from emulator.ports import (
@@ -187,7 +189,7 @@ class Emulator(PacedProcess[EmulatorOptions]):
         self.plant, self.layout, self.n_steps = build_plant(options)
         super().__init__(options, Timings(self.n_steps + 16, TIMING))
         dt = self.plant.dt
-        self.every = max(1, round(SAMPLE_TIME_S / dt))
+        self.every = steps_per_sample(dt)
         d = options.delays
         self.outbox = Outbox(self.layout, DelayLine.of_seconds(
             d.meas_delay, d.meas_delay_jitter, dt, d.delay_seed + 1))
@@ -336,6 +338,7 @@ class Emulator(PacedProcess[EmulatorOptions]):
             self.telemetry.add("plant/m_se", t, wall_s, (meas[dyn.A_MSE], meas[dyn.A_U]))
             self.telemetry.add("plant/voltages", t, wall_s, (meas[dyn.A_V7],
                                                              meas[dyn.N_ALG]))
+            self.telemetry.add("plant/speeds", t, wall_s, tuple(meas[dyn.N_ALG + 1:]))
 
     def _scenario_events(self) -> None:
         events = getattr(self.plant, "events", ())
@@ -543,8 +546,5 @@ class Emulator(PacedProcess[EmulatorOptions]):
         return {"name": "P78 (MW)", "value": float(100 * meas[dyn.A_P78])}
 
     def _write_results(self) -> None:
-        try:
-            np.save(self.options.out / "emulator-trajectory.npy",
-                    self.trajectory[: self.steps_done])
-        except OSError as exc:
-            raise OutputError(f"cannot write the trajectory: {exc.strerror}") from exc
+        write_trajectory(self.options.out, self.trajectory[: self.steps_done],
+                         trajectory_columns(self.plant.measurement_names))

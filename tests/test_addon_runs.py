@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bridge.run_folder import read_trajectory
 from bridge.wire import CONTROL_STATUS
 from controller.addon import load_model
 from controller.profiles import warm_model
-from emulator import dynamics as dyn
 from emulator.scenarios import load_scenario
 from tools.cli import main
 from tools.drivers.batch import simulate
@@ -37,13 +37,21 @@ def test_lockstep_with_ambient_equals_batch_bit_for_bit(tmp_path):
     it every 20 ms, see the same realisation."""
     scenario = _scenario(tmp_path / "s.json", 4.0, fault_at=2.0)
     assert run_pair(str(scenario), 4.0, tmp_path / "run", mode="lockstep") == 0
-    trajectory = np.load(tmp_path / "run" / "emulator-trajectory.npy")
+    trajectory = read_trajectory(tmp_path / "run")  # by the names the emulator wrote
     batch = simulate(load_scenario(str(scenario)), "pi+st", duration=4.0)
-    np.testing.assert_array_equal(100.0 * trajectory[:, 2 + dyn.A_P78], batch.column("p78_mw"))
-    np.testing.assert_array_equal(trajectory[:, 2 + dyn.A_U], batch.column("delta_m_se"))
+    np.testing.assert_array_equal(100.0 * trajectory.column("p78"), batch.column("p78_mw"))
+    np.testing.assert_array_equal(trajectory.column("u"), batch.column("delta_m_se"))
+    # the emulator keeps the speeds at a step's start, batch's run.csv at its end
+    np.testing.assert_array_equal(trajectory.column("omega_G1")[1:],
+                                  batch.column("omega_g1")[:-1])
     controller = json.loads((tmp_path / "run" / "controller-stats.json").read_text())
     assert controller["controller"]["addon"] == "pi+st"
     assert controller["controller"]["status"] == "probing"  # 4 s into its 40 s probe
+    assert [s["status"] for s in controller["controller"]["states"]] == ["probing"]
+    story = json.loads((tmp_path / "run" / "run-summary.json").read_text())["addon"]
+    assert story["states"] == [[0.0, "probing"]] and story["commissioned"] is None
+    (after,) = story["aftermath"]  # the fault at 2 s, too close to the end for a mode
+    assert after["what"] == "3ph fault at bus 8" and "no mode fitted" in after["note"]
 
 
 @pytest.mark.slow

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from bridge.delay import DelayLine
-from emulator import dynamics as dyn
+from bridge.run_folder import read_trajectory
 from emulator.scenarios import builtin
 from tools.drivers.batch import simulate
 from tools.drivers.pair import run_pair
@@ -55,10 +55,10 @@ def test_lockstep_with_delays_equals_the_batch_run_with_them(tmp_path):
     extra = ["--delay", "0.06", "--delay-jitter", "0.01", "--meas-delay", "0.04",
              "--meas-delay-jitter", "0.02", "--delay-seed", "3"]
     assert run_pair("I-A", 3.0, tmp_path, mode="lockstep", extra_emulator=extra) == 0
-    trajectory = np.load(tmp_path / "emulator-trajectory.npy")
+    trajectory = read_trajectory(tmp_path)
     batch = simulate(builtin("I-A"), "pi+st", duration=3.0, delay_s=0.06, jitter_s=0.01,
                      delay_seed=3, meas_delay_s=0.04, meas_jitter_s=0.02)
     undelayed = simulate(builtin("I-A"), "pi+st", duration=3.0)
-    np.testing.assert_array_equal(100.0 * trajectory[:, 2 + dyn.A_P78], batch.column("p78_mw"))
-    np.testing.assert_array_equal(trajectory[:, 2 + dyn.A_U], batch.column("delta_m_se"))
+    np.testing.assert_array_equal(100.0 * trajectory.column("p78"), batch.column("p78_mw"))
+    np.testing.assert_array_equal(trajectory.column("u"), batch.column("delta_m_se"))
     assert not np.array_equal(batch.column("p78_mw"), undelayed.column("p78_mw"))

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bridge.run_folder import read_trajectory
 from bridge.session import SessionOptions, open_session
 from bridge.wire import Keys, encode_ctrl, encode_meas
-from emulator import dynamics as dyn
 from emulator.scenarios import builtin
 from tools.drivers.batch import simulate
 from tools.drivers.pair import child_commands, free_port, run_pair, stop_process
@@ -50,23 +50,23 @@ def _stats(out: Path) -> tuple[dict, dict]:
 
 def test_lockstep_siso_equals_batch_bit_for_bit(tmp_path):
     assert run_pair("siso", 4.0, tmp_path, mode="lockstep") == 0
-    trajectory = np.load(tmp_path / "emulator-trajectory.npy")
+    trajectory = read_trajectory(tmp_path)
     batch = run_siso(SisoCase(seed=1, duration=4.0))
-    assert trajectory.shape[0] == batch.y.size == 200
-    np.testing.assert_array_equal(trajectory[:, 2], batch.y)  # y
-    np.testing.assert_array_equal(trajectory[:, 1], batch.u)  # u applied
+    assert trajectory.data.shape[0] == batch.y.size == 200
+    np.testing.assert_array_equal(trajectory.column("y"), batch.y)
+    np.testing.assert_array_equal(trajectory.column("u_applied"), batch.u)
     emulator, controller = _stats(tmp_path)
     assert emulator["controls_applied"] == controller["controls_published"] == 200
 
 
 def test_lockstep_upfc_equals_batch_bit_for_bit(tmp_path):
     assert run_pair("I-A", 2.0, tmp_path, mode="lockstep") == 0
-    trajectory = np.load(tmp_path / "emulator-trajectory.npy")
+    trajectory = read_trajectory(tmp_path)
     batch = simulate(builtin("I-A"), "pi+st", duration=2.0)
-    assert trajectory.shape[0] == batch.data.shape[0] == 2000
-    np.testing.assert_array_equal(100.0 * trajectory[:, 2 + dyn.A_P78], batch.column("p78_mw"))
-    np.testing.assert_array_equal(trajectory[:, 2 + dyn.A_U], batch.column("delta_m_se"))
-    np.testing.assert_array_equal(trajectory[:, 2 + dyn.A_MSE], batch.column("m_se"))
+    assert trajectory.data.shape[0] == batch.data.shape[0] == 2000
+    np.testing.assert_array_equal(100.0 * trajectory.column("p78"), batch.column("p78_mw"))
+    np.testing.assert_array_equal(trajectory.column("u"), batch.column("delta_m_se"))
+    np.testing.assert_array_equal(trajectory.column("m_se"), batch.column("m_se"))
 
 
 def assert_accounted(emulator: dict, controller: dict) -> None:
@@ -207,9 +207,9 @@ def test_foreign_frames_are_rejected_and_counted(tmp_path):
     assert emulator["frames"]["rejected"]["kind"] == 50
     assert controller["frames"]["rejected_total"] >= 50
     # and the trajectory is the clean batch run's, bit for bit
-    trajectory = np.load(tmp_path / "emulator-trajectory.npy")
+    trajectory = read_trajectory(tmp_path)
     batch = simulate(builtin("I-A"), "pi+st", duration=6.0)
-    np.testing.assert_array_equal(100.0 * trajectory[:, 2 + dyn.A_P78], batch.column("p78_mw"))
+    np.testing.assert_array_equal(100.0 * trajectory.column("p78"), batch.column("p78_mw"))
 
 
 @pytest.mark.slow

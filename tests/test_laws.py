@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bridge.run_folder import read_trajectory
 from controller.laws import (
     HOLD_SAMPLES,
     GuardedLaw,
@@ -17,7 +18,6 @@ from controller.laws import (
     make_law,
     parse_law_param,
 )
-from emulator import dynamics as dyn
 from emulator.scenarios import builtin
 from tools.drivers.batch import simulate
 from tools.drivers.pair import run_pair
@@ -113,11 +113,11 @@ def test_lockstep_with_a_law_equals_batch_bit_for_bit(tmp_path):
     spec = f"{EXAMPLE}:make"
     assert run_pair("I-A", 2.0, tmp_path, mode="lockstep",
                     extra_controller=["--law", spec, "--law-param", "k=1.5"]) == 0
-    trajectory = np.load(tmp_path / "emulator-trajectory.npy")
+    trajectory = read_trajectory(tmp_path)
     batch = simulate(builtin("I-A"), "pi", duration=2.0, law=guarded(spec, {"k": 1.5}))
-    assert trajectory.shape[0] == batch.data.shape[0] == 2000
-    np.testing.assert_array_equal(100.0 * trajectory[:, 2 + dyn.A_P78], batch.column("p78_mw"))
-    np.testing.assert_array_equal(trajectory[:, 2 + dyn.A_U], batch.column("delta_m_se"))
+    assert trajectory.data.shape[0] == batch.data.shape[0] == 2000
+    np.testing.assert_array_equal(100.0 * trajectory.column("p78"), batch.column("p78_mw"))
+    np.testing.assert_array_equal(trajectory.column("u"), batch.column("delta_m_se"))
     assert np.abs(batch.column("delta_m_se")).max() > 0.1, "the law acted"
 
 

@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bridge.run_folder import read_trajectory
 from bridge.session import SessionOptions
 from controller.process import STOP_EVENT_GRACE_S, ControllerOptions, ControllerProcess
-from emulator import dynamics as dyn
 from emulator.scenarios import builtin
 from tools.drivers.batch import simulate
 from tools.drivers.pair import child_commands, free_port
@@ -93,8 +93,8 @@ def test_a_killed_controller_is_replaced_without_restarting_the_emulator(tmp_pat
     assert stats["stopped_by"] == "SIGINT" and stats["steps"] > 0
     assert stats["watchdog"]["trips"] >= 1
     assert stats["controller_appearances"] == 2
-    trajectory = np.load(tmp_path / "emulator-trajectory.npy")
-    u = trajectory[:, 1]
+    trajectory = read_trajectory(tmp_path)
+    u = trajectory.column("u_applied")
     # the gap: the longest run of u == 0 after the add-on first acted
     active = np.flatnonzero(u != 0.0)
     gaps = np.diff(active)
@@ -192,10 +192,10 @@ def test_a_flood_of_hostile_frames_is_rejected_and_changes_nothing(tmp_path):
         assert by["replay"] > 1000 and by["renumbered"] > 1000  # the genuine frames overheard
     assert _stats(tmp_path, "emulator")["frames"]["rejected"]["unknown_answer"] == \
         sent["ctrl"]["unknown_answer"]
-    trajectory = np.load(tmp_path / "emulator-trajectory.npy")
+    trajectory = read_trajectory(tmp_path)
     batch = simulate(builtin("I-A"), "pi+st", duration=duration)
-    np.testing.assert_array_equal(100.0 * trajectory[:, 2 + dyn.A_P78], batch.column("p78_mw"))
-    np.testing.assert_array_equal(trajectory[:, 2 + dyn.A_U], batch.column("delta_m_se"))
+    np.testing.assert_array_equal(100.0 * trajectory.column("p78"), batch.column("p78_mw"))
+    np.testing.assert_array_equal(trajectory.column("u"), batch.column("delta_m_se"))
 
 
 def _plant_seconds(path: Path) -> float:

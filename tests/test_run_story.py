@@ -69,4 +69,5 @@ def test_the_story_of_a_folder_names_states_commissioning_and_the_fault(tmp_path
     assert "probing 0.0 s, in service 40.2 s, frozen 45.0 s" in text
     assert "commissioned at 40.2 s: its model's mode 0.487 Hz, 3.1 % damping" in text
     assert "after the 3ph fault at bus 8 at 45 s: P78's mode 0.480 Hz, 12.0 % damping" in text
+    assert "P78 RMS" in text and "(matrix pencil over 45.6-60.0 s)" in text
     assert folder_story(tmp_path, {"emulator": {}}) is None  # no add-on, no story

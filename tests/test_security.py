@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 import zenoh
 
+from bridge.run_folder import read_trajectory
 from bridge.security import (
     Credentials,
     Security,
@@ -35,7 +36,6 @@ from bridge.security import (
 )
 from bridge.session import SessionOptions
 from bridge.wire import HEADER, Keys, encode_ctrl, encode_meas
-from emulator import dynamics as dyn
 from emulator.scenarios import builtin
 from tools.drivers.batch import simulate
 from tools.drivers.pair import child_commands, free_port
@@ -445,9 +445,9 @@ def test_lockstep_run_applies_no_rogue_control(credentials, tmp_path):
     assert emulator["steps"] == 6000
     assert all(n == 0 for n in emulator["frames"]["rejected"].values())
     assert controller["frames"]["rejected_total"] == 0
-    trajectory = np.load(out / "emulator-trajectory.npy")
+    trajectory = read_trajectory(out)
     batch = simulate(builtin("I-A"), "pi+st", duration=6.0)
-    np.testing.assert_array_equal(100.0 * trajectory[:, 2 + dyn.A_P78], batch.column("p78_mw"))
+    np.testing.assert_array_equal(100.0 * trajectory.column("p78"), batch.column("p78_mw"))
 
 
 
@@ -606,9 +606,9 @@ def test_a_default_lockstep_run_cannot_be_hijacked_from_the_host(tmp_path, monke
     emulator, controller = seen["emulator"], seen["controller"]
     assert emulator["frames"]["rejected_total"] == 0  # nothing foreign even arrived
     assert emulator["controls_applied"] == controller["controls_published"] == 300
-    trajectory = np.load(tmp_path / "run" / "emulator-trajectory.npy")
+    trajectory = read_trajectory(tmp_path / "run")
     batch = simulate(builtin("I-A"), "pi+st", duration=6.0)
-    np.testing.assert_array_equal(100.0 * trajectory[:, 2 + dyn.A_P78], batch.column("p78_mw"))
+    np.testing.assert_array_equal(100.0 * trajectory.column("p78"), batch.column("p78_mw"))
     assert not list((tmp_path / "upfc-hil").iterdir())  # the run's credentials are gone
 
 

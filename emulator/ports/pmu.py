@@ -77,7 +77,7 @@ class PmuPort(MeasurementSink):
 
     def open(self) -> None:
         self.server.start()
-        print(f"emulator: PMU (IEEE C37.118.2) on tcp/{self.server.host}:{self.server.port}, "
+        print(f"emulator: PMU (IEEE C37.118.2) on {self.server.address}, "
               f"{self.options.pmu_rate} frames/s, IDCODE {self.options.pmu_idcode}"
               + exposure(self.server.host, "C37.118"), flush=True)
 

@@ -73,7 +73,8 @@ class RunStory:
                 out.append(f"{head}: {a.note}")
                 continue
             out.append(f"{head}: P78's mode {a.freq_hz:.3f} Hz, {100 * a.damping_ratio:.1f} % "
-                       f"damping, RMS {a.p78_rms_mw:.1f} MW (matrix pencil, "
+                       f"damping")
+            out.append(f"    P78 RMS {a.p78_rms_mw:.1f} MW (matrix pencil over "
                        f"{a.window_s[0]:.1f}-{a.window_s[1]:.1f} s)")
         return out
 
