@@ -47,6 +47,7 @@ from bridge.runtime import (
     Watchdog,
     wait_for,
 )
+from bridge.settings import PLANT_WITH_ADDON
 from bridge.stats import OutputError, Timings
 from bridge.wire import (
     EVENT_NAMES,
@@ -104,7 +105,7 @@ class EmulatorOptions(ProcessOptions):
     waits for its answers)."""
     record_every: int = 10
     seed: int = 1
-    controller: str = "pi+st"
+    controller: str = PLANT_WITH_ADDON
     """The plant's UPFC control setting (the add-on's input comes over the wire)."""
     ambient: bool = False
     """Switch ambient excitation on (the scenario's own settings, or the defaults)."""

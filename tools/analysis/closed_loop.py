@@ -7,6 +7,7 @@ from functools import cache
 
 import numpy as np
 
+from bridge.settings import PLANT_WITH_ADDON
 from emulator import dynamics as dyn
 from emulator.modes import electromechanical_modes, jacobian
 from emulator.scenarios import CONDITIONS
@@ -17,7 +18,7 @@ from emulator.two_area import TwoAreaPlant
 def linearise(condition: str = "II", dt: float = 1e-3) -> dict:
     """A, B, C, D of the plant under pi with the add-on input, and its inter-area mode (kept
     per condition: a study linearises each once per process)."""
-    plant = TwoAreaPlant(CONDITIONS[condition], "pi+st", dt)
+    plant = TwoAreaPlant(CONDITIONS[condition], PLANT_WITH_ADDON, dt)
     x0 = plant.x0.copy()
     A = jacobian(lambda x: plant.f(x, 0.0), x0)
     du = 1e-4

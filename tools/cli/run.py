@@ -8,6 +8,7 @@ import socket
 from pathlib import Path
 
 from bridge.security import add_security_arguments
+from bridge.settings import PLANT_WITH_ADDON
 from bridge.wire import ADDON_VARIANTS, WITHOUT_ADDON
 from tools.cli import controller as controller_command
 from tools.cli import emulator as emulator_command
@@ -86,7 +87,7 @@ def child_flags(args: argparse.Namespace, viewer: str | None) -> tuple[list[str]
         raise ValueError(f"--controller {setting}: the controller process needs an add-on "
                          f"({', '.join(ADDON_VARIANTS)}) or a law (pi+LAW, --law)")
     # a law is the add-on of pi: the plant takes its input as it takes pi+st's
-    plant = setting if setting in ADDON_VARIANTS else "pi+st"
+    plant = setting if setting in ADDON_VARIANTS else PLANT_WITH_ADDON
     addon = ["--addon", setting] if setting in ADDON_VARIANTS else \
         ([] if law is None else ["--law", law])
     udp_emulator, udp_controller = _udp_ports(args)

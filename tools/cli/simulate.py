@@ -4,6 +4,7 @@ import argparse
 import json
 from pathlib import Path
 
+from bridge.settings import PLANT_WITH_ADDON
 from bridge.wire import ADDON_VARIANTS
 from tools.cli.arguments import (
     add_addon_arguments,
@@ -62,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         scenario = with_ambient(scenario, args.ambient_seed)
     overrides = (addon_overrides(LAYOUT_TWO_AREA, setting, probe=args.probe)
                  if setting in ADDON_VARIANTS else None)
-    plant = make_plant(scenario, "pi+st" if chosen else setting, args.dt, args.loads,
+    plant = make_plant(scenario, PLANT_WITH_ADDON if chosen else setting, args.dt, args.loads,
                        args.saturation)
     result = simulate(scenario, setting, dt=args.dt, duration=args.duration,
                       plant=plant, st_params=overrides,

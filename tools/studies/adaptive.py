@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from bridge.settings import PLANT_WITH_ADDON
 from bridge.wire import LAYOUT_TWO_AREA
 from controller.addon import SelfTuningAddon
 from controller.profiles import make_addon, warm_model
@@ -157,7 +158,7 @@ def run_task(task: Task, models: dict) -> list[dict]:
     s = task.study
     ambient = Ambient(seed=task.seed)
     plant = TwoAreaPlant(task.condition, "pi", s.dt, ambient=ambient) if task.setting == "pi" \
-        else TwoAreaPlant(task.condition, "pi+st", s.dt, ambient=ambient)
+        else TwoAreaPlant(task.condition, PLANT_WITH_ADDON, s.dt, ambient=ambient)
     plant.reset()
     ctl = _controller(task.setting, task.condition, models, dict(s.addon))
     base = {"p78_mw": task.condition.p78_mw, "tie_km": task.condition.tie_km,
@@ -293,7 +294,7 @@ def oracle_model(condition: Condition, dt: float = 1e-3, probe_s: float = 60.0,
     (+-0.05) on the plant without ambient excitation."""
     identifier = SelfTuningAddon(**{**(addon or {}), "commission_s": probe_s,
                                     "probe_amplitude": 0.05})
-    plant = TwoAreaPlant(condition, "pi+st", dt)
+    plant = TwoAreaPlant(condition, PLANT_WITH_ADDON, dt)
     plant.reset()
     advance(plant, identifier, probe_s + 0.1, Recorder(round(probe_s / dt) + 200, dt, 0.0))
     return identifier.model()
@@ -692,7 +693,7 @@ def _warm_run(args: tuple[float, int | None, str, dict]) -> dict:
     if seed is not None:
         spec["ambient"] = {"seed": seed}
     scenario = parse_scenario(spec)
-    plant = TwoAreaPlant(scenario.condition, "pi+st" if setting != "pi" else "pi",
+    plant = TwoAreaPlant(scenario.condition, PLANT_WITH_ADDON if setting != "pi" else "pi",
                          events=scenario.events, ambient=scenario.ambient)
     plant.reset()
     ctl = None if setting == "pi" else make_addon(LAYOUT_TWO_AREA, "pi+st",

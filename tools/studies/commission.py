@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from scipy.signal import lfilter
 
+from bridge.settings import PLANT_WITH_ADDON
 from bridge.wire import LAYOUT_TWO_AREA, SAMPLE_TIME_S
 from controller.addon import SelfTuningAddon
 from controller.profiles import ADDON_CONDITIONING, make_addon
@@ -84,7 +85,7 @@ def probe_data(probe: Probe) -> tuple[np.ndarray, np.ndarray]:
     if not (0.0 < probe.amplitude <= 0.55 and probe.hold >= 1
             and probe.duration_s > probe.settle_s + 1.0):
         raise ValueError(f"bad probe {probe}")
-    plant = TwoAreaPlant(CONDITIONS[probe.condition], "pi+st", probe.dt)
+    plant = TwoAreaPlant(CONDITIONS[probe.condition], PLANT_WITH_ADDON, probe.dt)
     plant.reset()
     law = _Prbs(probe, round(probe.duration_s / SAMPLE_TIME_S))
     loop = ClosedLoop(plant, law, np.empty((0, 0)), columns=plant.recording(()))
@@ -158,7 +159,7 @@ def commission_addon(condition: str = "II", seed: int = 1, probe_amplitude: floa
     refine_s = REFINE_S if addon.config.follow else 0.0
     probe_amplitude = addon.config.probe_amplitude
     commission_s = addon.config.commission_s
-    plant = TwoAreaPlant(CONDITIONS[condition], "pi+st", dt, ambient=ambient)
+    plant = TwoAreaPlant(CONDITIONS[condition], PLANT_WITH_ADDON, dt, ambient=ambient)
     plant.reset()
     loop = ClosedLoop(plant, addon, np.empty((0, 0)), columns=plant.recording(()))
     for _ in range(round(4 * commission_s / SAMPLE_TIME_S)):

@@ -28,6 +28,7 @@ from distributed import WorkerPlugin
 from distributed.security import Security
 
 from bridge.security import TlsFiles, make_pki, pki_files
+from bridge.settings import PLANT_WITH_ADDON
 
 PACKAGE = "upfc-hil"
 DASK_IDENTITY = "dask"
@@ -69,7 +70,7 @@ def warm_kernels() -> None:
     from tools.drivers.stepping import Recorder, advance
 
     pod.warm_up()
-    plant = TwoAreaPlant(CONDITIONS["II"], "pi+st", 1e-3)
+    plant = TwoAreaPlant(CONDITIONS["II"], PLANT_WITH_ADDON, 1e-3)
     plant.reset()
     plant.step()
     for variant, model in (("pi+st", warm_model()), ("pi+st-fixed", None)):

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from bridge.settings import parse_setting
 from emulator.ambient import Ambient
 from emulator.power_flow import PowerFlowError
 from emulator.scenarios import disturbance_event
@@ -72,7 +73,7 @@ def _evaluate(params: dict[str, Any], run: dict[str, float], row: dict[str, Any]
     ambient = None if params["seed"] is None else Ambient(seed=params["seed"])
     setting = params["setting"]
     ctl = study_addon(setting)
-    plant = TwoAreaPlant(condition, setting if ctl is None else "pi+st", dt, events=(event,),
+    plant = TwoAreaPlant(condition, parse_setting(setting).plant, dt, events=(event,),
                          load_model=params["load_model"], ambient=ambient)
     plant.reset()
     start = event.end_s + run["window_delay_s"]
