@@ -6,8 +6,10 @@ Zenoh callbacks run on Zenoh's threads: they only decode, validate and store a r
 queue it); they never block and never call Zenoh. The paced loop reads the newest reference.
 """
 
+import os
 import queue
 import signal
+import sys
 import threading
 import time
 from abc import ABC, abstractmethod
@@ -18,6 +20,7 @@ from typing import Generic, TypeVar
 
 import zenoh
 
+from bridge.bounded import NoAnswerError, call_bounded, exit_if_abandoned
 from bridge.clock import prepare_loop, realtime_setup
 from bridge.entities import legends
 from bridge.floor import last_floor
@@ -27,15 +30,27 @@ from bridge.summary import print_summary, supervised, verdict
 from bridge.telemetry import Telemetry
 from bridge.wire import FLAG_SAMPLE, Frame, FrameDecoder, Keys
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+STOP_GRACE_S = 30.0
+"""Longest a process takes to end after its first SIGINT or SIGTERM: then it exits at once
+(``StopFlag``). Beyond every bounded wait of the end path (the recording's open and close,
+the session's close, ``CLOSE_TIMEOUT_S`` each) and the writes of stats and results."""
+
 
 class StopFlag:
-    """Set by SIGINT or SIGTERM (or ``set``); the loops poll it every step."""
+    """Set by SIGINT or SIGTERM (or ``set``); the loops poll it every step.
+
+    The flag is set by a Python handler, which runs only in the main thread between bytecodes:
+    a main thread held in native code (a Rerun or Zenoh call that never returns) would never
+    see it. So the C-level handler also wakes a helper thread (``signal.set_wakeup_fd``),
+    which ends the process ``STOP_GRACE_S`` after the first signal if it is still running."""
 
     def __init__(self) -> None:
         self._event = threading.Event()
         self.signal_name = ""
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in STOP_SIGNALS:
             signal.signal(sig, self._handle)
+        _arm_forced_stop()
 
     def _handle(self, signum, _frame) -> None:
         self.signal_name = signal.Signals(signum).name
@@ -49,6 +64,32 @@ class StopFlag:
 
     def wait(self, timeout: float) -> bool:
         return self._event.wait(timeout)
+
+
+_forced_stop_armed = threading.Event()
+
+
+def _arm_forced_stop() -> None:
+    """Once per process: the helper thread of ``StopFlag``'s last resort."""
+    if _forced_stop_armed.is_set():
+        return
+    _forced_stop_armed.set()
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)  # as set_wakeup_fd requires
+    signal.set_wakeup_fd(write_fd)
+    threading.Thread(target=_stop_by_force, args=(read_fd,), name="forced-stop",
+                     daemon=True).start()
+
+
+def _stop_by_force(read_fd: int) -> None:
+    # the C-level handler writes the number of every signal with a Python handler
+    while (signum := os.read(read_fd, 1)[0]) not in STOP_SIGNALS:
+        pass
+    time.sleep(STOP_GRACE_S)
+    name = signal.Signals(signum).name
+    print(f"still running {STOP_GRACE_S:g} s after {name} (held in native code?); "
+          f"exiting now", file=sys.stderr, flush=True)
+    os._exit(128 + signum)
 
 
 class NewestFrame:
@@ -241,7 +282,7 @@ def guarded(role: str, options: SessionOptions, body: Callable[[zenoh.Session], 
     """Open the session, run a process's ``body`` in it, then ``finish`` and close.
 
     ``finish`` (stats, recording) runs whatever happened, and before the session is closed:
-    closing waits on Zenoh's threads, so it is given ``CLOSE_TIMEOUT_S`` in a helper thread.
+    closing waits on Zenoh's threads, so it is given ``CLOSE_TIMEOUT_S`` (``call_bounded``).
     A peer that never appears is a message and exit code 3; SIGINT/SIGTERM (the StopFlag,
     or a KeyboardInterrupt raised while waiting) is a normal end; anything else propagates
     after ``finish``."""
@@ -265,10 +306,9 @@ def guarded(role: str, options: SessionOptions, body: Callable[[zenoh.Session], 
             print(f"{role}: {exc}: the final stats or recording are incomplete", flush=True)
         finally:
             if session is not None:
-                closer = threading.Thread(target=session.close, daemon=True)
-                closer.start()
-                closer.join(CLOSE_TIMEOUT_S)
-                if closer.is_alive():
+                try:
+                    call_bounded(session.close, CLOSE_TIMEOUT_S)
+                except NoAnswerError:
                     print(f"{role}: the Zenoh session did not close within "
                           f"{CLOSE_TIMEOUT_S:g} s; exiting anyway", flush=True)
 
@@ -376,12 +416,21 @@ class PacedProcess(ABC, Generic[OptionsT]):
         return self.options.out / f"{self.role}-stats.json"
 
     def run(self) -> int:
-        """The whole run; the exit code (``guarded``)."""
-        self.open_outputs()
-        # mlockall first (it takes seconds), SCHED_FIFO and pinning just before the loop:
-        # Zenoh's threads, started in between, keep the normal policy and every CPU
-        self.warnings += realtime_setup(None, None, self.options.mlock)
-        return guarded(self.role, self.options.session, self._session, self.finish)
+        """The whole run; the exit code (``guarded``; 4 if the recording cannot be opened).
+        A native call left running on the way ends the process here (``exit_if_abandoned``),
+        its outputs written: its exit would wait on that call."""
+        try:
+            self.open_outputs()
+        except OutputError as exc:
+            print(f"{self.role}: {exc}: stopped before the run began", flush=True)
+            code = 4
+        else:
+            # mlockall first (it takes seconds), SCHED_FIFO and pinning just before the loop:
+            # Zenoh's threads, started in between, keep the normal policy and every CPU
+            self.warnings += realtime_setup(None, None, self.options.mlock)
+            code = guarded(self.role, self.options.session, self._session, self.finish)
+        exit_if_abandoned(code)
+        return code
 
     def open_outputs(self) -> None:
         """The run folder, the recording (its lines named from the entity table) and the

@@ -4,15 +4,21 @@ Each process saves its own ``.rrd``; the viewer opens the files of a run as one 
 (same application and recording id). A paced loop only appends to buffers (``add``); the
 buffers go out as ``send_columns`` when ``flush`` is called, a few times a second, and on
 ``close``, which also finalises the file so that ``rerun rrd verify`` passes.
+
+Opening and closing wait on Rerun's file writer, in native code: after the writer stopped on a
+full disk, ``save`` was seen to wait for it for good (a controller asleep 20 minutes, deaf to
+SIGTERM). Both are bounded calls (``bridge.bounded``): a writer that does not answer is an
+OutputError, as a failed write is.
 """
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from bridge.bounded import NoAnswerError, call_bounded
 from bridge.entities import ENTITIES
 from bridge.stats import OutputError
 
@@ -34,7 +40,8 @@ def default_blueprint() -> rrb.Blueprint:
 
 
 CLOSE_TIMEOUT_S = 5.0
-"""Longest wait for the sinks at close (a live viewer that went away must not hang a stop)."""
+"""Longest wait for the sinks at open, and for each of flushing and disconnecting them at close
+(a live viewer that went away, a file writer stopped by a full disk, must not hang a run)."""
 
 
 class Telemetry:
@@ -48,11 +55,12 @@ class Telemetry:
         is not there costs nothing but the data it misses."""
         self.path = Path(path)
         self.stream = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+        blueprint = default_blueprint()
         if viewer is None:
-            self.stream.save(self.path, default_blueprint=default_blueprint())
+            self._bounded("open", lambda: self.stream.save(self.path, default_blueprint=blueprint))
         else:
-            self.stream.set_sinks(rr.FileSink(self.path), rr.GrpcSink(viewer),
-                                  default_blueprint=default_blueprint())
+            self._bounded("open", lambda: self.stream.set_sinks(
+                rr.FileSink(self.path), rr.GrpcSink(viewer), default_blueprint=blueprint))
         self._rows: dict[str, tuple[list, list, list]] = {}
         self._closed = False
         for entity, labels in (names or {}).items():
@@ -118,9 +126,23 @@ class Telemetry:
         self._closed = True
         try:
             self.flush()
-            try:
-                self.stream.flush(timeout_sec=CLOSE_TIMEOUT_S)
-            except RuntimeError as exc:
-                raise OutputError(f"cannot finish the recording {self.path}: {exc}") from exc
+        finally:
+            self._bounded("finish", self._finish, 2 * CLOSE_TIMEOUT_S)
+
+    def _finish(self) -> None:
+        try:
+            self.stream.flush(timeout_sec=CLOSE_TIMEOUT_S)
         finally:
             self.stream.disconnect()
+
+    def _bounded(self, what: str, call: Callable[[], None],
+                 timeout_s: float = CLOSE_TIMEOUT_S) -> None:
+        """``call`` (which waits on Rerun's sinks) within ``timeout_s``; its failure, or no
+        answer, is an OutputError: "cannot ``what`` the recording"."""
+        try:
+            call_bounded(call, timeout_s)
+        except NoAnswerError as exc:
+            raise OutputError(f"cannot {what} the recording {self.path}: Rerun's file writer "
+                              f"gave {exc} (a full disk?)") from None
+        except RuntimeError as exc:
+            raise OutputError(f"cannot {what} the recording {self.path}: {exc}") from exc

@@ -9,6 +9,8 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -248,29 +250,125 @@ def test_a_child_crash_under_run_loses_nothing_and_a_killed_recording_is_repaire
     assert _plant_seconds(tmp_path / "emulator.rrd") >= steps / 1000 - 1.1
 
 
-@pytest.mark.slow
-def test_a_full_disk_stops_the_run_cleanly_and_keeps_what_was_written(tmp_path):
-    """The run folder on a 400 kB tmpfs the test mounts (root only): the run stops with a
-    message naming the full disk; the stats files of the last good write still parse."""
+@contextmanager
+def _small_tmpfs(tmp_path: Path, size: str) -> Iterator[Path]:
+    """A tmpfs of ``size`` mounted for the test (root only: skipped elsewhere)."""
     mount = tmp_path / "small"
     mount.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=400k", "tmpfs", str(mount)],
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(mount)],
                              capture_output=True, text=True)
     if mounted.returncode != 0:
         pytest.skip(f"cannot mount a small tmpfs here: {mounted.stderr.strip()}")
     try:
+        yield mount
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], capture_output=True, timeout=60)
+
+
+def _run_on(out: Path, timeout_s: float) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "tools.cli", "run", "--scenario", "I-A",
+                           "--duration", "20", "--mode", "lockstep", "--out", str(out)],
+                          capture_output=True, text=True, timeout=timeout_s)
+
+
+@pytest.mark.slow
+def test_a_full_disk_stops_the_run_cleanly_and_keeps_what_was_written(tmp_path):
+    """The run folder on a 400 kB tmpfs the test mounts (root only): the run stops with a
+    message naming the full disk; the stats files of the last good write still parse."""
+    with _small_tmpfs(tmp_path, "400k") as mount:
         out = mount / "run"
-        done = subprocess.run([sys.executable, "-m", "tools.cli", "run", "--scenario", "I-A",
-                               "--duration", "20", "--mode", "lockstep", "--out", str(out)],
-                              capture_output=True, text=True, timeout=180)
+        done = _run_on(out, timeout_s=180)
         assert done.returncode == 1
         assert "No space left on device: stopped; what was written before is kept" in \
             done.stdout
         emulator, controller = _stats(out, "emulator"), _stats(out, "controller")
         assert 0 < emulator["steps"] < 20000 and controller["cycles"] > 0
         assert not list(out.glob("*.tmp"))
-    finally:
-        subprocess.run(["umount", "-l", str(mount)], capture_output=True, timeout=60)
+
+
+@pytest.mark.slow
+def test_a_disk_full_from_the_start_ends_the_run_soon(tmp_path):
+    """A 100 kB tmpfs is full while the recordings are opened: Rerun's ``save`` then waited
+    for its dead file writer for good, in native code, deaf to SIGINT and SIGTERM (2 of 2
+    runs: the controller, the emulator waiting 120 s for it, then killed; with the test's
+    timeout, both left behind). Now the run ends within seconds, naming the full disk."""
+    with _small_tmpfs(tmp_path, "100k") as mount:
+        out = mount / "run"
+        done = _run_on(out, timeout_s=100)
+        assert done.returncode == 1
+        assert "No space left on device" in done.stdout or "(a full disk?)" in done.stdout
+        assert not list(out.glob("*.tmp"))
+
+
+_STUCK = """
+import ctypes
+
+def stuck(*_args, **_kwargs):
+    # a native wait deaf to signals, the GIL released (as Rerun's after its writer died):
+    # a normal mutex locked twice by one thread
+    mutex = ctypes.create_string_buffer(64)
+    ctypes.CDLL(None).pthread_mutex_lock(mutex)
+    ctypes.CDLL(None).pthread_mutex_lock(mutex)
+"""
+
+
+def _started(code: str, *args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", _STUCK + code, *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _ended(proc: subprocess.Popen, timeout_s: float) -> tuple[int, str]:
+    try:
+        output, _ = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()  # our child, by its PID
+        proc.communicate()
+        raise AssertionError(f"still running after {timeout_s} s") from None
+    return proc.returncode, output
+
+
+def test_a_recording_that_never_opens_ends_the_process(tmp_path):
+    """Rerun's ``save`` never returning (seen on a full disk) is an OutputError after
+    ``CLOSE_TIMEOUT_S``: the process says so and exits with 4, the full disk's code, though
+    that call is still parked (it would hold the interpreter's exit: ``os._exit``)."""
+    proc = _started("""
+import sys
+from pathlib import Path
+import rerun as rr
+from bridge import telemetry
+from bridge.session import SessionOptions
+from controller.process import ControllerOptions, ControllerProcess
+rr.RecordingStream.save = stuck
+telemetry.CLOSE_TIMEOUT_S = 0.5
+options = ControllerOptions(out=Path(sys.argv[1]), prefix="upfc-hil/stuck", run_id="stuck",
+                            session=SessionOptions())
+sys.exit(ControllerProcess(options).run())
+""", str(tmp_path))
+    code, output = _ended(proc, timeout_s=60)
+    assert code == 4, output
+    assert "controller: cannot open the recording" in output
+    assert "(a full disk?): stopped before the run began" in output
+
+
+def test_sigterm_ends_a_process_held_in_native_code():
+    """The stop flag's handler cannot run while the main thread is held in native code; the
+    process still ends ``STOP_GRACE_S`` after SIGTERM (it ignored it for 20 minutes)."""
+    proc = _started("""
+from bridge import runtime
+runtime.STOP_GRACE_S = 0.5
+runtime.StopFlag()
+print("held", flush=True)
+stuck()
+""")
+    assert proc.stdout is not None
+    assert proc.stdout.readline().strip() == "held"
+    time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    started = time.monotonic()
+    code, output = _ended(proc, timeout_s=20)
+    assert code == 128 + signal.SIGTERM
+    assert "still running 0.5 s after SIGTERM" in output
+    assert time.monotonic() - started < 10
 
 
 class _GoneEmulator:
