@@ -88,7 +88,7 @@ def add_law_arguments(command: argparse.ArgumentParser) -> None:
     """A plug-in damping law as the add-on (``controller.laws``): batch runs, the controller
     process, ``run``."""
     command.add_argument("--law", metavar="NAME|module:factory|path.py:factory",
-                         help="a damping law instead of the add-on (built in: st; README: "
+                         help="a damping law instead of the add-on (built in: st; docs/GUIDE.md: "
                               "Bring your own law); with --controller pi, or as pi+LAW")
     command.add_argument("--law-param", action="append", metavar="KEY=VALUE",
                          help="a keyword argument of the law's factory (repeat; the value is "

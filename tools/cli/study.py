@@ -22,7 +22,7 @@ def _add_engine(parser: argparse.ArgumentParser) -> None:
                        help="worker processes of the embedded Dask cluster (default: cores)")
     where.add_argument("--scheduler", metavar="tcp://HOST:8786",
                        help="run on an existing Dask cluster instead (its workers need this "
-                            "package's version installed; README: Studies on a cluster); "
+                            "package's version installed; docs/GUIDE.md: Studies on a cluster); "
                             "tls://HOST:8786 with --scheduler-tls, IPv6 as tcp://[::1]:8786")
     parser.add_argument("--scheduler-tls", type=Path, metavar="DIR",
                         help="the tls:// scheduler's CA and this client's certificate and key: "
@@ -41,7 +41,7 @@ def _engine(args: argparse.Namespace) -> "EngineSpec":
 
 def _add_sweep(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--spec", type=Path, required=True, metavar="FILE.toml",
-                        help="axes, sampling and figures (README: Sweeps)")
+                        help="axes, sampling and figures (docs/GUIDE.md: Sweeps)")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
                         help="results folder; a second call resumes the points not done")
     parser.add_argument("--dry-run", action="store_true",
