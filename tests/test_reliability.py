@@ -350,6 +350,42 @@ sys.exit(ControllerProcess(options).run())
     assert "(a full disk?): stopped before the run began" in output
 
 
+@pytest.mark.slow
+def test_a_recording_closed_on_a_full_disk_ends_the_process(tmp_path):
+    """The disk filled after the recording was opened (1 kB left, a tmpfs the test mounts):
+    Rerun's ``disconnect`` at close then waited for its dead file writer for good, in native
+    code, in about half the closes (an emulator was seen deaf to SIGTERM for 20 minutes), and
+    so did its atexit flush. Closed until that happens, the close is now an OutputError after
+    2 x ``CLOSE_TIMEOUT_S`` and the process ends."""
+    with _small_tmpfs(tmp_path, "300k") as mount:
+        proc = _started("""
+import os
+import sys
+from pathlib import Path
+from bridge.bounded import exit_if_abandoned
+from bridge.entities import legends
+from bridge.stats import OutputError
+from bridge.telemetry import Telemetry
+mount = Path(sys.argv[1])
+for attempt in range(30):
+    for path in mount.iterdir():
+        path.unlink()
+    telemetry = Telemetry(mount / "emulator.rrd", "full", names=legends("emulator"))
+    free = os.statvfs(mount)
+    (mount / "filler").write_bytes(bytes(free.f_bavail * free.f_bsize - 1024))
+    try:
+        telemetry.close()
+    except OutputError as exc:
+        if "no answer" in str(exc):
+            print(f"close {attempt + 1}: {exc}", flush=True)
+            exit_if_abandoned(4)
+sys.exit(5)
+""", str(mount))
+        code, output = _ended(proc, timeout_s=90)
+    assert code == 4, f"no close of 30 waited for the dead writer: {output}"
+    assert "cannot finish the recording" in output
+
+
 def test_sigterm_ends_a_process_held_in_native_code():
     """The stop flag's handler cannot run while the main thread is held in native code; the
     process still ends ``STOP_GRACE_S`` after SIGTERM (it ignored it for 20 minutes)."""
