@@ -316,11 +316,11 @@ def _realtime_section(run_dir: Path) -> list[str]:
                           f"{_cell(_get(stats['controller'], 'controller', 'alpha'))}.")
     blocks.append("### Trajectory")
     if not trajectory.is_file():
-        blocks.append("No `emulator-trajectory.npy` in this folder.")
+        blocks.append(f"No `{TRAJECTORY}` in this folder.")
         return blocks
     named = _read_trajectory(run_dir)
     if named.data.shape[0] == 0:
-        blocks.append("`emulator-trajectory.npy` is empty: the plant never stepped.")
+        blocks.append(f"`{TRAJECTORY}` is empty: the plant never stepped.")
         return blocks
     scenario = _get(stats.get("emulator"), "scenario") or "emulator"
     _trajectory_figure(named, run_dir / TRAJECTORY_FIGURE,
