@@ -37,9 +37,12 @@ test: lint system-deps
 	$(BIN)/python -m pytest
 
 # the self-tuning add-on commissions itself from no model (40 s of probing), then damps a
-# three-phase fault at 45 s; ambient load fluctuations on
+# three-phase fault at 45 s; ambient load fluctuations on. Paced as the platform floor it is
+# judged against is (SCHED_FIFO, pinned, memory locked; refused without the privileges: the
+# run warns and goes on at normal priority)
 demo: $(STAMP)
-	$(BIN)/upfc-hil run --scenario scenarios/demo-commissioning.json --duration 60 --out runs/demo
+	$(BIN)/upfc-hil run --scenario scenarios/demo-commissioning.json --duration 60 --out runs/demo \
+	  --rt-priority 80 --pin --mlock
 
 bench: $(STAMP)
 	$(BIN)/upfc-hil bench --study --hil 60 --sweep 300 --andes --pmu 30 --out runs/bench/bench.json

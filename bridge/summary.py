@@ -322,8 +322,9 @@ def _timing_fix(stats: dict) -> str:
     if refused:
         return (f"the real-time set-up was refused ({refused[0]}): run with the privileges "
                 f"for it (root, or CAP_SYS_NICE and a memlock limit), then {REALTIME_FIX}")
-    return (f"{REALTIME_FIX}; if it was, the host is busier than when make bench measured "
-            f"the floor (other load, hypervisor steal)")
+    return (f"{REALTIME_FIX}; if it was, the host is busier than when its floor was "
+            f"measured (other load, hypervisor steal; a short floor a first run measured "
+            f"may have missed the host's rarer stalls: make bench measures a longer one)")
 
 
 # --- the summary ---------------------------------------------------------------------------
