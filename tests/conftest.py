@@ -3,6 +3,7 @@ vectors of docs/CONTROLLER-SPEC.md section 11)."""
 
 import json
 import os
+import socket
 from pathlib import Path
 
 import numpy as np
@@ -66,3 +67,19 @@ def poly_roots_with_exact_zeros(T: np.ndarray) -> np.ndarray:
 settings.register_profile("ci", derandomize=True, deadline=None)
 if os.environ.get("CI"):
     settings.load_profile("ci")
+
+
+def _ipv6_loopback() -> bool:
+    """Whether this machine can bind ::1 (some containers have no IPv6 at all)."""
+    if not socket.has_ipv6:
+        return False
+    try:
+        with socket.socket(socket.AF_INET6, socket.SOCK_STREAM) as s:
+            s.bind(("::1", 0))
+    except OSError:
+        return False
+    return True
+
+
+needs_ipv6 = pytest.mark.skipif(not _ipv6_loopback(),
+                                reason="no IPv6 loopback (::1) on this machine")

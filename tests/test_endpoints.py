@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import needs_ipv6
 
 from bridge.endpoints import format_endpoint, is_loopback, parse_endpoint
 from bridge.udp_layout import Layout
@@ -53,21 +54,6 @@ def test_a_bad_endpoint_is_refused_with_the_form_expected(text, scheme):
 ])
 def test_loopback_in_either_family(host, loopback):
     assert is_loopback(host) == loopback
-
-
-def _ipv6_loopback() -> bool:
-    if not socket.has_ipv6:
-        return False
-    try:
-        with socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) as s:
-            s.bind(("::1", 0))
-    except OSError:
-        return False
-    return True
-
-
-needs_ipv6 = pytest.mark.skipif(not _ipv6_loopback(),
-                                reason="no IPv6 loopback (::1) on this machine")
 
 
 def _free_udp6_ports(n: int) -> list[int]:

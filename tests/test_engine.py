@@ -3,10 +3,10 @@ makes, a client without them refused with a clear error, the flags that do not g
 and an IPv6 scheduler address."""
 
 import logging
-import socket
 
 import pyarrow.parquet as pq
 import pytest
+from conftest import needs_ipv6
 from distributed import LocalCluster
 from distributed.security import Security
 
@@ -88,18 +88,7 @@ def test_tls_without_certificates_and_certificates_without_tls_are_refused(keys,
     assert "nothing/ca.pem is missing" in capsys.readouterr().err
 
 
-def _ipv6_loopback() -> bool:
-    if not socket.has_ipv6:
-        return False
-    try:
-        with socket.socket(socket.AF_INET6, socket.SOCK_STREAM) as s:
-            s.bind(("::1", 0))
-    except OSError:
-        return False
-    return True
-
-
-@pytest.mark.skipif(not _ipv6_loopback(), reason="no IPv6 loopback (::1) on this machine")
+@needs_ipv6
 def test_an_ipv6_scheduler_address():
     """``--scheduler tcp://[::1]:PORT``: Dask takes the bracketed address as it is."""
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, host="[::1]",
