@@ -11,6 +11,7 @@ None when there is none, it cannot be read, or another host recorded it (a share
 import json
 import os
 import socket
+import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -75,14 +76,20 @@ def first_floor(seconds: float, measure: Callable[[float], dict], say: Callable[
                 ) -> dict | None:
     """This machine's recorded floor; where there is none, one measured for ``seconds`` by
     ``measure`` (``tools.bench.floor.platform_floor``) and recorded, so that the first run
-    on a machine judges its own timing. None when ``seconds`` is 0 and none is recorded;
-    a floor that cannot be recorded is said (``say``) and still returned."""
+    on a machine judges its own timing. None when ``seconds`` is 0 and none is recorded, or
+    the measurement failed (said: the run goes on); a floor that cannot be recorded is said
+    (``say``) and still returned."""
     floor = last_floor()
     if floor is not None or seconds <= 0:
         return floor
     say(f"no platform floor recorded on this machine: measuring one for {seconds:g} s "
         f"before the run (make bench records a longer one)")
-    floor = {**measure(seconds), FLOOR_MEASURED_BY_KEY: "this machine's first run measured"}
+    try:
+        measured = measure(seconds)
+    except (OSError, ValueError, subprocess.SubprocessError) as exc:
+        say(f"the floor could not be measured ({exc}): the run's timing is not judged")
+        return None
+    floor = {**measured, FLOOR_MEASURED_BY_KEY: "this machine's first run measured"}
     try:
         record_floor(floor)
     except OutputError as exc:

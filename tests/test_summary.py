@@ -260,6 +260,15 @@ def test_a_floor_that_cannot_be_recorded_still_serves_its_run(floor_file):
     assert floor is not None and verdict(_stats(), floor).timing_judged
 
 
+def test_a_floor_that_cannot_be_measured_leaves_the_run_unjudged(floor_file):
+    def broken(seconds: float) -> dict:
+        raise subprocess.CalledProcessError(1, ["python", "-m", "tools.bench.floor"])
+
+    said: list[str] = []
+    assert first_floor(5.0, broken, said.append) is None and last_floor() is None
+    assert "the floor could not be measured" in said[-1] and "not judged" in said[-1]
+
+
 def test_the_summary_shows_the_figures_and_the_verdict():
     stats = _stats()
     _set("emulator.watchdog.trips", 2)(stats)
