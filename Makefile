@@ -23,9 +23,10 @@ lint: $(STAMP)
 # What some tests need from the system, installed when this machine can (root with apt-get):
 # a Vulkan driver for headless screenshots (Mesa's llvmpipe renders on the CPU; tests/test_view)
 # iptables for the lossy-network tests (tests/test_netns) and tshark, Wireshark's C37.118
-# dissector, for the PMU's independent check (tests/test_pmu). Otherwise those tests skip,
+# dissector, for the PMU's independent check (tests/test_pmu), and Debian's chromium, the
+# browser the campaign report is opened in (tests/test_campaign_report). Otherwise those tests skip,
 # saying why.
-SYSTEM_PACKAGES := mesa-vulkan-drivers iptables tshark
+SYSTEM_PACKAGES := mesa-vulkan-drivers iptables tshark chromium
 system-deps:
 	@dpkg -s $(SYSTEM_PACKAGES) >/dev/null 2>&1 || ! command -v apt-get >/dev/null \
 	  || [ "$$(id -u)" != 0 ] || { export DEBIAN_FRONTEND=noninteractive; \
