@@ -15,10 +15,15 @@ the loop by a sample, which the pole-shift design does not know of: under a CPU 
 core, with a 5 ms window, 3 of 3 10-s runs diverged (|y| 1e24-1e26).
 Watchdog: with no valid control for ``watchdog_periods`` controller periods (armed by the
 first control) the add-on input returns to 0 (PI alone), an event is published, and control
-resumes with the next valid frame.
+resumes with the next valid frame. A control the emulated loss (``--loss``) drops is no valid
+control: as many lost in a row trip it (at 1 % loss and 3 periods, once in 1e6 samples).
 
 Lockstep: at every controller sample the emulator publishes the measurement and waits for the
-control that answers it; the trajectory equals the batch run's bit for bit.
+control that answers it; the trajectory equals the batch run's bit for bit, with the added
+delays and losses too. It has no watchdog (the loop waits for each answer): a lost control
+leaves the plant on its previous one, a lost measurement publishes the last one that arrived
+again, under the sample's own sequence number (the controller answers it, the handshake goes
+on), as batch's closed loop holds both.
 
 Ports (``emulator.ports``): the loop publishes each measurement on the Zenoh stream of record
 and to every transport's sink (the C37.118 PMU, raw UDP: ``EmulatorOptions.transports``), and
@@ -35,7 +40,7 @@ import numpy as np
 import zenoh
 
 from bridge.clock import PacingClock
-from bridge.delay import DelayLine, DelayOptions
+from bridge.delay import DelayOptions
 from bridge.entities import EMULATOR, legends
 from bridge.run_folder import trajectory_columns, write_trajectory
 from bridge.runtime import (
@@ -191,11 +196,9 @@ class Emulator(PacedProcess[EmulatorOptions]):
         super().__init__(options, Timings(self.n_steps + 16, TIMING))
         dt = self.plant.dt
         self.every = steps_per_sample(dt)
-        d = options.delays
-        self.outbox = Outbox(self.layout, DelayLine.of_seconds(
-            d.meas_delay, d.meas_delay_jitter, dt, d.delay_seed + 1))
+        self.delay, measurement_line = options.delays.lines(dt)
+        self.outbox = Outbox(self.layout, measurement_line)
         self.decoder = FrameDecoder(KIND_CTRL)
-        self.delay = DelayLine.of_seconds(d.delay, d.delay_jitter, dt, d.delay_seed)
         self.watchdog = Watchdog(options.watchdog_periods, SAMPLE_TIME_S)
         self.stale = StalePeriods(self.every)
         waits = self._answer_window() > 0
@@ -207,6 +210,8 @@ class Emulator(PacedProcess[EmulatorOptions]):
         """Sample steps that waited the whole window and stepped without their answer (on the
         held control, or 0 once the watchdog tripped)."""
         self.controls_applied = 0
+        """Controls handed to the control path (those it lost among them:
+        ``self.delay.dropped``)."""
         self.controller_appearances = 0
         self.events_announced = 0
         """The plant's scenario events published so far."""
@@ -306,10 +311,11 @@ class Emulator(PacedProcess[EmulatorOptions]):
         self.plant.reset()
 
     # --- both loops: the control's hold, the plant's step -----------------------------------
-    def _hold(self, k: int, u: float) -> None:
-        """A control applied at step ``k``: through its added delay to the plant."""
-        self.delay.push(k, u)
+    def _hold(self, k: int, u: float) -> bool:
+        """A control applied at step ``k``: through its added delay to the plant; False: the
+        control path lost it (the plant holds its previous one)."""
         self.controls_applied += 1
+        return self.delay.push(k, u)
 
     def _apply_due(self, k: int) -> None:
         if not self.watchdog.tripped and (u := self.delay.due(k)) is not None:
@@ -442,6 +448,10 @@ class Emulator(PacedProcess[EmulatorOptions]):
             self._follow(controller, step.applying_ns)
 
     def _take(self, pace: _Pace, step: _Step, frame: Frame) -> None:
+        """A fresh control into the control path; one it lost counts as never come (neither
+        the watchdog nor the stale periods see it), as on a lossy network."""
+        if not self._hold(step.k, frame.u):
+            return
         now = step.applying_ns
         self.stale.fresh()
         pace.latency_us = (now - self.outbox.sent_ns.get(frame.answers, now)) / 1e3
@@ -449,7 +459,6 @@ class Emulator(PacedProcess[EmulatorOptions]):
         self.timing["control_age"].add((now - frame.send_ns) / 1e3)
         if self.watchdog.feed(now):
             self._event(EVENT_WATCHDOG_CLEAR)
-        self._hold(step.k, frame.u)
 
     def _trip(self) -> None:
         """No valid control for the watchdog's periods: the add-on input returns to 0 (PI
@@ -526,9 +535,7 @@ class Emulator(PacedProcess[EmulatorOptions]):
             "answers": {"window_s": self._answer_window(), "answered": self.answered,
                         "unanswered": self.unanswered},
             "last_output": self._last_output(),
-            "control_delay": {"delay_s": o.delays.delay, "jitter_s": o.delays.delay_jitter},
-            "measurement_delay": {"delay_s": o.delays.meas_delay,
-                                  "jitter_s": o.delays.meas_delay_jitter},
+            **o.delays.report(self.delay, self.outbox.meas_delay),
             "controller_appearances": self.controller_appearances,
             "timing": self.timing.summary() if timing else {},
             "frames": {**self.decoder.counters(), "stale": self.stale.count,

@@ -57,7 +57,9 @@ def test_run_passes_every_shared_flag_to_the_children():
     args = build_parser().parse_args([
         "run", "--rt-priority", "80", "--pin", "--mlock", "--controller", "pi+st-fixed",
         "--ambient-seed", "3", "--ambient", "--no-probe", "--model-in", "m.json",
-        "--model-out", "o.json", "--credentials", "c.json", "--viewer", "rerun+http://h:1"])
+        "--model-out", "o.json", "--credentials", "c.json", "--viewer", "rerun+http://h:1",
+        "--delay", "0.04", "--meas-delay-jitter", "0.01", "--loss", "0.01", "--meas-loss",
+        "0.02", "--delay-seed", "5"])
     emulator_argv, controller_argv = child_flags(args, args.viewer)
     emulator = _parser_of(emulator_command).parse_args(emulator_argv)
     controller = _parser_of(controller_command).parse_args(controller_argv)
@@ -69,6 +71,8 @@ def test_run_passes_every_shared_flag_to_the_children():
         False, "m.json", "o.json")
     assert str(emulator.credentials) == str(controller.credentials) == "c.json"
     assert emulator.viewer == controller.viewer == "rerun+http://h:1"
+    assert (emulator.delay, emulator.meas_delay_jitter, emulator.loss, emulator.meas_loss,
+            emulator.delay_seed) == (0.04, 0.01, 0.01, 0.02, 5)
 
 
 @pytest.mark.parametrize(("flags", "how"), [

@@ -39,6 +39,14 @@ def non_negative_float(text: str) -> float:
     return value
 
 
+def probability(text: str) -> float:
+    value = _finite_float(text)
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"must lie in [0, 1) (a fraction: 0.01 is 1 %), "
+                                         f"got {text}")
+    return value
+
+
 def positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -192,6 +200,26 @@ def add_plant_model_arguments(command: argparse.ArgumentParser) -> None:
                               "P with constant-impedance Q (the textbook's)")
     command.add_argument("--saturation", action="store_true",
                          help="the textbook's exponential d-axis saturation")
+
+
+def add_link_arguments(command: argparse.ArgumentParser) -> None:
+    """The impairments of the control and measurement paths (``bridge.delay.DelayOptions``):
+    the emulator's, which ``run`` forwards, and the batch run's, alike."""
+    command.add_argument("--delay", type=float, default=0.0, metavar="S",
+                         help="added transport delay of each control, plant seconds (0)")
+    command.add_argument("--delay-jitter", type=float, default=0.0, metavar="S",
+                         help="plus a seeded random extra delay of up to S seconds (0)")
+    command.add_argument("--meas-delay", type=float, default=0.0, metavar="S",
+                         help="added transport delay of each published measurement (0)")
+    command.add_argument("--meas-delay-jitter", type=float, default=0.0, metavar="S")
+    command.add_argument("--loss", type=probability, default=0.0, metavar="P",
+                         help="share of the controls lost on their way, seeded (0; 0.01 is "
+                              "1 %%): the plant holds the previous one")
+    command.add_argument("--meas-loss", type=probability, default=0.0, metavar="P",
+                         help="share of the measurements lost on their way, seeded (0): the "
+                              "controller gets the last one that arrived again")
+    command.add_argument("--delay-seed", type=int, default=1,
+                         help="seed of both paths' jitter and loss (1)")
 
 
 def add_realtime_arguments(command: argparse.ArgumentParser, per_process: bool) -> None:

@@ -4,6 +4,7 @@ import argparse
 
 from tools.cli.arguments import (
     add_ambient_arguments,
+    add_link_arguments,
     add_pmu_arguments,
     add_process_arguments,
     add_udp_arguments,
@@ -36,15 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the wire; every pi+ setting is PI plus the add-on input)")
     add_ambient_arguments(parser)
     parser.add_argument("--seed", type=int, default=1, help="SISO noise seed")
-    parser.add_argument("--delay", type=float, default=0.0, metavar="S",
-                        help="added transport delay of each control, plant seconds (0)")
-    parser.add_argument("--delay-jitter", type=float, default=0.0, metavar="S",
-                        help="plus a seeded random extra delay of up to S seconds (0)")
-    parser.add_argument("--meas-delay", type=float, default=0.0, metavar="S",
-                        help="added transport delay of each published measurement (0)")
-    parser.add_argument("--meas-delay-jitter", type=float, default=0.0, metavar="S")
-    parser.add_argument("--delay-seed", type=int, default=1,
-                        help="seed of both paths' jitter (1)")
+    add_link_arguments(parser)
     parser.add_argument("--answer-window", type=float, metavar="S",
                         help="at a controller sample, wait up to this long for the answer "
                              "before stepping (default: the watchdog's periods for the SISO "

@@ -16,6 +16,7 @@ from tools.cli.arguments import (
     add_addon_arguments,
     add_ambient_arguments,
     add_law_arguments,
+    add_link_arguments,
     add_pdc_arguments,
     add_pmu_arguments,
     add_realtime_arguments,
@@ -54,6 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_addon_arguments(parser)
     add_law_arguments(parser)
     add_ambient_arguments(parser)
+    add_link_arguments(parser)
     add_pmu_arguments(parser)
     add_pdc_arguments(parser)
     parser.add_argument("--udp-layout", type=Path, metavar="FILE.toml",

@@ -10,6 +10,7 @@ from tools.cli.arguments import (
     add_addon_arguments,
     add_ambient_arguments,
     add_law_arguments,
+    add_link_arguments,
     add_plant_model_arguments,
     controller_setting,
     positive_float,
@@ -43,6 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_addon_arguments(parser)
     add_law_arguments(parser)
     add_ambient_arguments(parser)
+    add_link_arguments(parser)
     add_plant_model_arguments(parser)
 
 
@@ -68,7 +70,10 @@ def run(args: argparse.Namespace) -> int:
     result = simulate(scenario, setting, dt=args.dt, duration=args.duration,
                       plant=plant, st_params=overrides,
                       addon_model=None if args.model_in is None else load_model(args.model_in),
-                      law=None if chosen is None else guarded(*chosen))
+                      law=None if chosen is None else guarded(*chosen),
+                      delay_s=args.delay, jitter_s=args.delay_jitter,
+                      meas_delay_s=args.meas_delay, meas_jitter_s=args.meas_delay_jitter,
+                      delay_seed=args.delay_seed, loss=args.loss, meas_loss=args.meas_loss)
     paths = write_outputs(result, writable_dir(args.out)) if args.out else {}
     if args.model_out:
         if result.model is None:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bridge.delay import DelayLine
+from bridge.delay import DelayOptions
 from bridge.entities import BATCH, legends
 from bridge.recording import save_columns
 from bridge.settings import PLANT_WITH_ADDON, parse_setting
@@ -78,16 +78,17 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
              duration: float | None = None, plant: TwoAreaPlant | None = None,
              st_params: dict | None = None, delay_s: float = 0.0, jitter_s: float = 0.0,
              delay_seed: int = 1, meas_delay_s: float = 0.0, meas_jitter_s: float = 0.0,
-             addon_model: dict | None = None, law: GuardedLaw | None = None
-             ) -> SimulationResult:
+             addon_model: dict | None = None, law: GuardedLaw | None = None,
+             loss: float = 0.0, meas_loss: float = 0.0) -> SimulationResult:
     """Run ``scenario`` under ``setting`` (none, pi, an add-on variant of
     ``controller.profiles.ADDON_VARIANTS``, or pi+LAW: ``controller.laws``); the plant may be
     passed in already built.
     ``st_params`` override the add-on's parameters, ``addon_model`` starts pi+st warm.
     ``delay_s`` (+ up to ``jitter_s``) delays each add-on control on its way to the plant,
-    ``meas_delay_s`` (+ ``meas_jitter_s``) each measurement on its way to the add-on, as the
-    emulator's ``--delay`` and ``--meas-delay`` do (bridge.delay). ``law`` (with ``pi``) is a
-    plug-in law behind its guard (``controller.laws``) as the add-on."""
+    ``meas_delay_s`` (+ ``meas_jitter_s``) each measurement on its way to the add-on, and
+    ``loss`` / ``meas_loss`` lose a share of either, as the emulator's ``--delay``,
+    ``--meas-delay``, ``--loss`` and ``--meas-loss`` do (bridge.delay). ``law`` (with ``pi``)
+    is a plug-in law behind its guard (``controller.laws``) as the add-on."""
     duration = scenario.duration_s if duration is None else duration
     if not duration > 0:
         raise ValueError(f"duration must be positive, got {duration}")
@@ -142,10 +143,12 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
         return True
 
     _warm_up(plant, ctl, recorded)
-    loop = ClosedLoop(plant, ctl, data, columns=recorded,
-                      control_line=DelayLine.of_seconds(delay_s, jitter_s, dt, delay_seed),
-                      measurement_line=DelayLine.of_seconds(meas_delay_s, meas_jitter_s, dt,
-                                                            delay_seed + 1),
+    link = DelayOptions(delay=delay_s, delay_jitter=jitter_s, delay_seed=delay_seed,
+                        meas_delay=meas_delay_s, meas_delay_jitter=meas_jitter_s, loss=loss,
+                        meas_loss=meas_loss)
+    control_line, measurement_line = link.lines(dt)
+    loop = ClosedLoop(plant, ctl, data, columns=recorded, control_line=control_line,
+                      measurement_line=measurement_line,
                       sampled=sampled if ctl is not None else None, stretch=n)
     started = time.perf_counter()
     loop.run(n, accept)
@@ -155,7 +158,8 @@ def simulate(scenario: Scenario, setting: str = "pi", dt: float = 1e-3,
                            None)
     result = SimulationResult(scenario, setting, dt, data, wall, {}, columns, model,
                               small_signal() if small_signal is not None else None)
-    result.summary = summarise(result, n, ctl, events)
+    result.summary = {**summarise(result, n, ctl, events),
+                      **link.report(control_line, measurement_line)}
     return result
 
 
