@@ -21,6 +21,7 @@ COMMANDS = (
     ("bench", "tools.cli.bench"),
     ("prony", "tools.cli.prony"),
     ("study", "tools.cli.study"),
+    ("campaign", "tools.cli.campaign"),
     ("keys", "tools.cli.keys"),
     ("repair", "tools.cli.repair"),
     ("hostile", "tools.cli.hostile"),

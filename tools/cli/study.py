@@ -15,7 +15,7 @@ if TYPE_CHECKING:
 HELP = "the paper's studies over batch runs"
 
 
-def _add_engine(parser: argparse.ArgumentParser) -> None:
+def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
     """Where a study's batch runs run (tools.studies.engine)."""
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--workers", type=positive_int,
@@ -30,7 +30,7 @@ def _add_engine(parser: argparse.ArgumentParser) -> None:
                              "makes them in KEYS/dask)")
 
 
-def _engine(args: argparse.Namespace) -> "EngineSpec":
+def engine_of(args: argparse.Namespace) -> "EngineSpec":
     """The one engine of a study's command line (its --workers or --scheduler, its
     certificates, and --quiet)."""
     from tools.studies.engine import EngineSpec, dask_tls_files
@@ -46,7 +46,7 @@ def _add_sweep(parser: argparse.ArgumentParser) -> None:
                         help="results folder; a second call resumes the points not done")
     parser.add_argument("--dry-run", action="store_true",
                         help="print the point count and an estimated time, run nothing")
-    _add_engine(parser)
+    add_engine_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -59,7 +59,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
     if args.dry_run:
         print(format_estimate(estimate(spec, out, args.workers)))
         return 0
-    result = run_sweep(spec, out, _engine(args))
+    result = run_sweep(spec, out, engine_of(args))
     print(summary_text(result, spec))
     failed = sum(r["status"] != "ok" for r in result.rows)
     print(f"{len(result.rows)} points ({result.ran} run now, {failed} failed, reasons in the "
@@ -86,7 +86,7 @@ def _add_table2(parser: argparse.ArgumentParser) -> None:
                         help="tune-pi.json: adds a pi-tuned column")
     parser.add_argument("--st-params", type=json_object, metavar="JSON",
                         help="self-tuning controller overrides, e.g. '{\"alpha_min\": 0.8}'")
-    _add_engine(parser)
+    add_engine_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -99,7 +99,7 @@ def _run_table2(args: argparse.Namespace) -> int:
     addon_config(args.st_params or {})  # a bad override fails before any worker starts
     out = writable_dir(args.out)
     result = table2(out, scenarios=args.runs.split(","), duration_s=args.duration, dt=args.dt,
-                    tuned_gains=tuned, st_params=args.st_params, engine=_engine(args))
+                    tuned_gains=tuned, st_params=args.st_params, engine=engine_of(args))
     print((out / "table2.md").read_text(), end="")
     print(f"wrote {out / 'table2.md'}, table2.csv, table2.json, "
           f"{len(result.figures)} figures in {out / 'figures'}, runs in {out / 'runs'} "
@@ -117,7 +117,7 @@ def _add_tune_pi(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-evals", type=positive_int, default=80,
                         help="objective evaluations (each one batch run per disturbance)")
     parser.add_argument("--out", type=Path, default=Path("runs/tune-pi"), help="output folder")
-    _add_engine(parser)
+    add_engine_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no line per evaluation")
 
 
@@ -132,7 +132,7 @@ def _run_tune_pi(args: argparse.Namespace) -> int:
                   + "  ".join(f"{k}={v:.4g}" for k, v in gains.items()), flush=True)
 
     result = tune_pi(args.condition, args.gains.split(","), args.duration, args.dt,
-                     args.max_evals, progress, engine=_engine(args))
+                     args.max_evals, progress, engine=engine_of(args))
     path = out / "tune-pi.json"
     fields = dataclasses.asdict(result)
     path.write_text(json.dumps(fields, indent=2) + "\n")
@@ -178,7 +178,7 @@ def _add_delay(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--step", type=positive_float, default=0.02,
                         help="delay step, s (0.02)")
     parser.add_argument("--duration", type=positive_float, default=20.0)
-    _add_engine(parser)
+    add_engine_arguments(parser)
     parser.add_argument("--out", type=Path, default=Path("runs/delay"))
     parser.add_argument("--quiet", action="store_true")
 
@@ -191,7 +191,7 @@ def _run_delay(args: argparse.Namespace) -> int:
     out = writable_dir(args.out)
     delays = np.arange(0.0, args.max + 1e-9, args.step)
     result = delay_margin(out, args.scenario, delays, args.duration, path=args.path,
-                          engine=_engine(args))
+                          engine=engine_of(args))
     print((out / "delay-margin.md").read_text())
     print(f"wrote {out / 'delay-margin.md'}, delay-margin.json, delay-margin.png")
     return 0 if result.margin_s is not None else 1
@@ -251,7 +251,7 @@ def _add_adaptive(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--st-params", type=json_object, metavar="JSON",
                         help="the self-tuning add-on's overrides (pi+st, its warm start, the "
                              "oracle), e.g. '{\"noise_order\": 0, \"pem\": false}'")
-    _add_engine(parser)
+    add_engine_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -273,7 +273,7 @@ def _run_adaptive(args: argparse.Namespace) -> int:
         addon_config(args.st_params)  # a bad override fails before any worker starts
         study = dataclasses.replace(study, addon=tuple(sorted(args.st_params.items())))
     out = writable_dir(args.out)
-    result = run_study(out, study, _engine(args))
+    result = run_study(out, study, engine_of(args))
     print((out / "adaptive.md").read_text(), end="")
     print(f"wrote {out / 'adaptive.md'}, adaptive.json, adaptive.csv and "
           f"{len(result.figures)} figures in {out / 'figures'} "
@@ -284,7 +284,7 @@ def _run_adaptive(args: argparse.Namespace) -> int:
 def _add_pi_gains(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/pi-gains"),
                         help="output folder")
-    _add_engine(parser)
+    add_engine_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -292,7 +292,7 @@ def _run_pi_gains(args: argparse.Namespace) -> int:
     from tools.studies.pi_gains import pi_gains
 
     out = writable_dir(args.out)
-    pi_gains(out, _engine(args))
+    pi_gains(out, engine_of(args))
     print((out / "pi-gains.md").read_text(), end="")
     print(f"wrote {out / 'pi-gains.md'}, pi-gains.json")
     return 0
@@ -300,7 +300,7 @@ def _run_pi_gains(args: argparse.Namespace) -> int:
 
 def _add_crls(parser: argparse.ArgumentParser) -> None:
     _add_table_i_runs(parser, "runs/crls")
-    _add_engine(parser)
+    add_engine_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -308,7 +308,7 @@ def _run_crls(args: argparse.Namespace) -> int:
     from tools.studies.crls import crls_study
 
     out = writable_dir(args.out)
-    crls_study(out, args.runs.split(","), args.duration, _engine(args))
+    crls_study(out, args.runs.split(","), args.duration, engine_of(args))
     print((out / "crls.md").read_text(), end="")
     print(f"wrote {out / 'crls.md'}, crls.json")
     return 0
