@@ -1,5 +1,6 @@
 """Damping laws as plug-ins: the protocol a law implements, the built-in laws by name, a user's
-law as ``module:factory`` or ``path.py:factory``, and the guard every driver runs a law
+law as ``module:factory`` or ``path.py:factory`` or an FMI 2.0 / 3.0 co-simulation FMU as
+``fmu:PATH.fmu`` (``controller.fmu_law``), and the guard every driver runs a law
 behind (batch, lockstep, real time, the same object), so that one law behaves the same in
 all three.
 
@@ -29,6 +30,7 @@ on, and each reason is reported once on stderr. Batch and lockstep runs have no 
 a host that stalls for a moment must not change their result (lockstep == batch).
 """
 
+import functools
 import importlib
 import importlib.util
 import math
@@ -117,15 +119,25 @@ def _pod(**params: Any) -> Law:
 
 BUILTIN: dict[str, Callable[..., Law]] = {"st": _self_tuning, "pod": _pod}
 """The laws known by name: the self-tuning add-on (``pi+st``), the lead-lag POD."""
+FMU_PREFIX = "fmu:"
+"""``fmu:PATH.fmu``: a co-simulation FMU as the law (``controller.fmu_law``)."""
+
+
+def _fmu(path: str) -> Callable[..., Law]:
+    from controller.fmu_law import make
+
+    return functools.partial(make, path)
 
 
 def _factory(spec: str) -> Callable[..., Any]:
     if spec in BUILTIN:
         return BUILTIN[spec]
+    if spec.startswith(FMU_PREFIX):
+        return _fmu(spec[len(FMU_PREFIX):])
     where, sep, name = spec.rpartition(":")
     if not sep or not where or not name:
         raise LawError(f"law {spec!r}: give a name ({', '.join(BUILTIN)}), "
-                       f"module:factory or path.py:factory")
+                       f"module:factory, path.py:factory or fmu:PATH.fmu")
     if where.endswith(".py"):
         path = Path(where)
         if not path.is_file():
