@@ -38,6 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also time the emulator's step with the C37.118 PMU at 50 "
                              "frames/s to 3 clients against without, alternating real-time runs "
                              "of S seconds (make bench: 30)")
+    parser.add_argument("--fmu", action="store_true",
+                        help="also time an FMU law's step (the lead-lag FMU, FMI 2.0 and 3.0, "
+                             "built with the system C compiler) against the 2 ms deadline")
     parser.add_argument("--andes", action="store_true",
                         help="also time ANDES's TDS against ours on the textbook system with a "
                              "bus-8 fault (needs the extra: pip install -e '.[andes]')")
@@ -50,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
                        study=args.study, soak_s=args.soak, stress_s=args.stress,
                        stress_repeats=args.stress_repeats,
                        stress_settings=tuple(args.stress_settings), sweep_points=args.sweep,
-                       andes=args.andes, pmu_s=args.pmu)
+                       andes=args.andes, pmu_s=args.pmu, fmu=args.fmu)
     text = json.dumps(result, indent=2) + "\n"
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
