@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # Compiled numba kernels are cached inside the checkout (git-ignored) and survive between runs.
 export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 
-.PHONY: venv system-deps test lint demo bench soak clean
+.PHONY: venv system-deps test lint demo bench soak scorecard clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -47,6 +47,15 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/upfc-hil bench --study --hil 60 --sweep 300 --andes --pmu 30 --out runs/bench/bench.json
+
+# the shipped benchmark campaign for the four settings of the README's scorecard, then the
+# scorecards side by side (a campaign that fails a criterion exits 1: that is a result)
+SCORED := pi pi+pod pi+st pi+st-frozen
+scorecard: $(STAMP)
+	for law in $(SCORED); do $(BIN)/upfc-hil campaign campaigns/damping-benchmark.toml \
+	  --law $$law --out runs/campaign/$$law --quiet; [ $$? -le 1 ] || exit 1; done
+	$(BIN)/python -m tools.campaigns.compare $(addprefix runs/campaign/,$(SCORED)) \
+	  | tee runs/campaign/scorecard.md
 
 soak: $(STAMP)
 	$(BIN)/upfc-hil bench --no-jit --repeats 1 --soak 1800 --out runs/bench/soak.json

@@ -14,6 +14,7 @@ import pytest
 from junitparser import Error, Failure, JUnitXml, Skipped
 
 from tools.campaigns.cases import run_case
+from tools.campaigns.compare import compare
 from tools.campaigns.criteria import judge_case
 from tools.campaigns.runner import campaign_setting, run_campaign
 from tools.campaigns.spec import (
@@ -141,6 +142,10 @@ def test_a_campaign_judges_writes_junit_and_resumes(tmp_path):
     again = run_campaign(spec, "pi+st", tmp_path, engine=ONE_WORKER, say=lambda _: None)
     assert again.ran == 0
     assert [j.value for j in again.judgments] == [j.value for j in result.judgments]
+    table = compare([tmp_path])
+    passed = sum(j.outcome == "passed" for j in result.judgments
+                 if j.criterion == "damping_ratio")
+    assert f"| damping_ratio | batch | damping_ratio >= 0.05 | {passed}/3, worst " in table
 
 
 def test_a_bad_law_fails_its_criteria_and_the_junit_file_names_the_case(tmp_path):

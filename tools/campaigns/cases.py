@@ -38,6 +38,9 @@ SIGNAL_EVERY_S = 0.02
 """The report's signals: one sample per control period."""
 SETTLING_BAND = 0.1
 """Settled: P78 within this share of its largest deviation after the disturbance."""
+REALTIME_FLAGS = ("--rt-priority", "80", "--mlock")
+"""A real-time case's processes: SCHED_FIFO 80 and memory locked, each pinned to a core of
+its own, as ``make demo`` runs (refused without the privileges: the run warns and goes on)."""
 FIGURES = ("freq_hz", "damping_ratio", "p78_rms_mw", "settling_s", "saturated_share",
            "control_effort", "law_failures")
 
@@ -181,6 +184,9 @@ def _pair(case: Case, setting: str, law_params: dict, folder: Path, floor: dict 
     scenario_file = folder / "scenario.json"
     scenario_file.write_text(json.dumps(case.scenario(), indent=2) + "\n")
     emulator, controller = pair_flags(case, setting, law_params)
+    if case.mode == "realtime":  # paced as the floor it is judged against was measured
+        emulator += [*REALTIME_FLAGS, "--cpu", "0"]
+        controller += [*REALTIME_FLAGS, "--cpu", "1"]
     code = run_pair(str(scenario_file), case.duration_s, folder, case.mode, emulator,
                     controller, quiet=True, floor=floor)
     row["folder"] = str(folder)

@@ -139,6 +139,8 @@ def judge(spec: CampaignSpec, rows: dict[str, dict], keys: dict[str, str],
             groups.setdefault(case.group, []).append((case, row))
     for limit in (c for c in spec.criteria if CRITERIA[c.name].per == "group"):
         for group, members in groups.items():
+            if len(members) < 2:  # one delay tried (the clean link): no margin to read
+                continue
             out.append(_judge_group(limit, group, members,
                                     baselines.get(baseline_key(members[0][0]))))
     return out

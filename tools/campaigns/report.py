@@ -45,7 +45,7 @@ def _png(fig) -> str:
     return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode()
 
 
-def _format(value: float | None, criterion: str) -> str:
+def format_value(value: float | None, criterion: str) -> str:
     if value is None:
         return "-"
     if not math.isfinite(value):
@@ -76,7 +76,7 @@ def write_scorecard(result: "CampaignResult", path: Path) -> Path:
              "|---|---|---|---|---|---|---|"]
     for r in score_rows(result):
         lines.append(f"| {r['criterion']} | {r['mode']} | {r['limit']} | "
-                     f"{_format(r['worst'], r['criterion'])} | {r['passed']} | "
+                     f"{format_value(r['worst'], r['criterion'])} | {r['passed']} | "
                      f"{r['failed'] + r['error']} | {r['skipped']} |")
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -161,7 +161,7 @@ def _case_figure(title: str, runs: list[tuple[str, dict]], baseline: dict | None
 
 def _cell(j: Judgment) -> str:
     return (f'<td class="{j.outcome}" title="{html.escape(j.message)}">'
-            f"{html.escape(_format(j.value, j.criterion))}</td>")
+            f"{html.escape(format_value(j.value, j.criterion))}</td>")
 
 
 def write_report(result: "CampaignResult", path: Path, baselines: dict) -> Path:
@@ -189,7 +189,7 @@ def write_report(result: "CampaignResult", path: Path, baselines: dict) -> Path:
         bad = r["failed"] + r["error"]
         parts.append(f"<tr><td>{esc(r['criterion'])}</td><td>{r['mode']}</td>"
                      f"<td>{esc(r['limit'])}</td><td class='{'failed' if bad else 'passed'}'>"
-                     f"{esc(_format(r['worst'], r['criterion']))}</td><td>{r['passed']}</td>"
+                     f"{esc(format_value(r['worst'], r['criterion']))}</td><td>{r['passed']}</td>"
                      f"<td>{bad}</td><td>{r['skipped']}</td></tr>")
     parts.append("</table><p>" + "; ".join(
         f"<b>{esc(limit.name)}</b>: {esc(CRITERIA[limit.name].description)}"

@@ -34,7 +34,7 @@
 
 A case is (mode, operating point, disturbance, impairment); a criterion is judged on every
 case of every mode it applies to (``CRITERIA``), the delay margin on every (mode, point,
-disturbance) over its pure-delay impairments.
+disturbance) over its pure-delay impairments (where it has two or more).
 """
 
 import hashlib
