@@ -4,11 +4,11 @@ reports.
 Batch cases (and the baseline's batch runs the P78 RMS ratio needs) run on the study engine
 (Dask); lockstep and real-time cases one at a time as the two processes of ``upfc-hil run``,
 each in its own folder under ``runs/`` (its recordings, stats and verdict), the real-time
-ones judged against this machine's platform floor. Finished rows are appended to
-``journal.jsonl`` as they arrive; a second call with the same campaign and law runs only the
-cases not done (a row of this version, whatever its status), so a campaign resumes like a
-sweep. The reports are written from the journal at the end, after Ctrl-C too:
-``results.json``, ``junit.xml``, ``report.html``, ``scorecard.md``.
+ones judged against the platform floor the campaign measures right before them. Finished
+rows are appended to ``journal.jsonl`` as they arrive; a second call with the same campaign
+and law runs only the cases not done (a row of this version, whatever its status), so a
+campaign resumes like a sweep. The reports are written from the journal at the end, after
+Ctrl-C (or SIGTERM) too: ``results.json``, ``junit.xml``, ``report.html``, ``scorecard.md``.
 """
 
 import json
@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from bridge.floor import FLOOR_MEASURED_BY_KEY
 from bridge.settings import law_setting, parse_setting
 from controller.laws import LawError, make_law
 from tools.campaigns.cases import controller_process, run_case
@@ -33,9 +34,6 @@ from tools.campaigns.spec import CampaignSpec, Case, Impairment
 from tools.studies.engine import EMBEDDED, Engine, EngineSpec, package_version
 
 JOURNAL = "journal.jsonl"
-FIRST_FLOOR_S = 5.0
-"""How long the platform floor is measured before the real-time cases, where this machine
-has none recorded (as ``upfc-hil run`` does)."""
 
 
 def campaign_setting(law: str) -> str:
@@ -151,7 +149,7 @@ def run_campaign(spec: CampaignSpec, law: str, out: Path, law_params: dict | Non
                                 errors="return")
             if any(t["case"].mode == "realtime" and controller_process(setting)
                    for t in paced):
-                floor = measure_floor(say)
+                floor = measure_floor(spec.modes["realtime"]["floor_s"], say)
             for k, task in enumerate(paced, 1):
                 case = task["case"]
                 say(f"campaign: {case.mode} case {k} of {len(paced)}: {case.name}")
@@ -178,11 +176,21 @@ def _lost(task: dict, exc: BaseException, version: str) -> dict:
             "reason": f"its worker died: {type(exc).__name__}: {exc}", "version": version}
 
 
-def measure_floor(say: Callable[[str], None]) -> dict | None:
-    from bridge.floor import first_floor
+def measure_floor(seconds: float, say: Callable[[str], None]) -> dict | None:
+    """The platform floor measured now, for ``seconds``, right before the real-time cases
+    that are judged against it (None, said, when it cannot be measured: their timing is then
+    not judged)."""
+    import subprocess
+
     from tools.bench.floor import platform_floor
 
-    return first_floor(FIRST_FLOOR_S, platform_floor, lambda text: say(f"campaign: {text}"))
+    say(f"campaign: measuring the platform floor for {seconds:g} s before the real-time cases")
+    try:
+        floor = platform_floor(seconds)
+    except (OSError, ValueError, subprocess.SubprocessError) as exc:
+        say(f"campaign: the floor could not be measured ({exc}): timing is not judged")
+        return None
+    return {**floor, FLOOR_MEASURED_BY_KEY: "this campaign measured before its real-time cases"}
 
 
 def _write_results(result: CampaignResult, out: Path) -> Path:

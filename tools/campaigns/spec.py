@@ -22,7 +22,7 @@
     points = ["II"]
     disturbances = ["A"]
     [modes.realtime]                 # one at a time, paced, judged against the floor
-    points = ["II"]
+    points = ["II"]                  # measured for floor_s (10) right before them
     disturbances = ["A"]
     impairments = ["clean"]
     duration_s = 20.0
@@ -79,7 +79,9 @@ FLOOR = "floor"
 """``deadline_misses = {max = "floor"}``: what this machine's platform floor allows."""
 IMPAIRMENT_FIELDS = ("delay_ms", "delay_jitter_ms", "meas_delay_ms", "meas_delay_jitter_ms",
                      "loss", "meas_loss", "seed")
-MODE_FIELDS = ("points", "disturbances", "impairments", "duration_s")
+MODE_FIELDS = ("points", "disturbances", "impairments", "duration_s", "floor_s")
+FLOOR_S = 10.0
+"""How long the platform floor is measured before the real-time cases (``floor_s``)."""
 MAX_CASES = 100_000
 
 
@@ -294,7 +296,9 @@ def _modes(raw: Any, points: tuple[Point, ...], disturbances: tuple[str, ...],
             "impairments": _names(fields.get("impairments", [i.name for i in impairments]),
                                   f"{where} impairments", [i.name for i in impairments]),
             "duration_s": _number(fields.get("duration_s", duration_s),
-                                  f"{where} duration_s", 5.0, 3600.0)}
+                                  f"{where} duration_s", 5.0, 3600.0),
+            "floor_s": _number(fields.get("floor_s", FLOOR_S), f"{where} floor_s", 1.0,
+                               600.0)}
     return out
 
 

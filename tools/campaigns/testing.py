@@ -121,8 +121,9 @@ def _row(case: Case, setting: str, params: dict, out: Path | None) -> dict:
     floor = None
     if case.mode == "realtime":
         from tools.campaigns.runner import measure_floor
+        from tools.campaigns.spec import FLOOR_S
 
-        floor = measure_floor(print)
+        floor = measure_floor(FLOOR_S, print)
     return run_task({"case": case, "setting": setting, "law_params": params, "key": key,
                      "folder": None if out is None else str(out / f"{case.name}-{key}"),
                      "floor": floor})

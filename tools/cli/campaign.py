@@ -3,6 +3,7 @@ its criteria judged, JUnit XML and an HTML report written; exit 0 only if every 
 passes (1: some failed; 130: interrupted, resume with the same command)."""
 
 import argparse
+import signal
 from pathlib import Path
 
 from tools.cli.arguments import writable_dir
@@ -29,6 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _interrupt(signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
 def run(args: argparse.Namespace) -> int:
     from controller.laws import law_choice
     from tools.campaigns.report import score_rows
@@ -40,6 +45,7 @@ def run(args: argparse.Namespace) -> int:
     if choice is None:
         raise ValueError("campaign: give the controller under test, --law or --law-file")
     law, params = choice
+    signal.signal(signal.SIGTERM, _interrupt)  # stopped like Ctrl-C: what is done is reported
     result = run_campaign(spec, law, writable_dir(args.out), params, engine_of(args))
     print(result.paths["scorecard"].read_text(), end="")
     print(f"{len(score_rows(result))} criteria rows; wrote {result.paths['report']}, "
