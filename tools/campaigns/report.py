@@ -52,7 +52,9 @@ def format_value(value: float | None, criterion: str) -> str:
         return "not settled" if criterion == "settling_s" else str(value)
     if criterion == "damping_ratio":
         return f"{100 * value:.2f} %"
-    return f"{1e3 * value:g} ms" if criterion == "delay_margin_s" else f"{value:.3g}"
+    if criterion == "delay_margin_s":
+        return f"{1e3 * value:g} ms"
+    return f"{value:.0f}" if criterion == "law_failures" else f"{value:.3g}"
 
 
 def score_rows(result: "CampaignResult") -> list[dict]:

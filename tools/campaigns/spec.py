@@ -164,7 +164,8 @@ class Limit:
 
     def text(self) -> str:
         sign = ">=" if self.bound == "min" else "<="
-        return f"{self.name} {sign} {self.value}"
+        value = self.value if isinstance(self.value, str) else f"{self.value:g}"
+        return f"{self.name} {sign} {value}"
 
 
 @dataclass(frozen=True)
