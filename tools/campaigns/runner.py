@@ -178,8 +178,8 @@ def _lost(task: dict, exc: BaseException, version: str) -> dict:
 
 def measure_floor(seconds: float, say: Callable[[str], None]) -> dict | None:
     """The platform floor measured now, for ``seconds``, right before the real-time cases
-    that are judged against it (None, said, when it cannot be measured: their timing is then
-    not judged)."""
+    that are judged against it (None, said, when it cannot be measured: ``run_pair`` then
+    judges by the floor this machine recorded, or not at all)."""
     import subprocess
 
     from tools.bench.floor import platform_floor
@@ -188,7 +188,8 @@ def measure_floor(seconds: float, say: Callable[[str], None]) -> dict | None:
     try:
         floor = platform_floor(seconds)
     except (OSError, ValueError, subprocess.SubprocessError) as exc:
-        say(f"campaign: the floor could not be measured ({exc}): timing is not judged")
+        say(f"campaign: the floor could not be measured ({exc}): the real-time cases are "
+            f"judged against this machine's recorded floor, if it has one")
         return None
     return {**floor, FLOOR_MEASURED_BY_KEY: "this campaign measured before its real-time cases"}
 
