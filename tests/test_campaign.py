@@ -80,6 +80,41 @@ def test_a_campaign_with_a_mistake_is_refused_naming_it(change, message):
         parse_campaign({**SMALL, **change})
 
 
+def test_a_scenario_file_is_a_case_of_its_own(tmp_path):
+    """Its condition, events, ambient excitation and duration, under every impairment; the
+    baseline runs it too; a file that is missing or not a scenario is refused."""
+    (tmp_path / "fault.json").write_text(json.dumps({
+        "name": "two-faults", "condition": {"p78_mw": 350, "tie_km": 250},
+        "ambient": {"seed": 2}, "duration_s": 12.0,
+        "events": [{"kind": "fault", "type": "slg", "bus": 7, "start_s": 1.0, "cycles": 4},
+                   {"kind": "fault", "type": "3ph", "bus": 8, "start_s": 2.0,
+                    "cycles": 3}]}))
+    (tmp_path / "c.toml").write_text(
+        'name = "files"\n[cases]\nconditions = ["I"]\ndisturbances = ["A"]\n'
+        'scenarios = ["fault.json"]\n[impairments.clean]\n[impairments.d50]\n'
+        'delay_ms = 50\n[modes.batch]\n[criteria]\ndamping_ratio = {min = 0.0}\n')
+    spec = load_campaign(tmp_path / "c.toml")
+    assert [c.name for c in spec.cases()] == ["batch.I.A.clean", "batch.I.A.d50",
+                                              "batch.two-faults.scenario.clean",
+                                              "batch.two-faults.scenario.d50"]
+    case = spec.cases()[2]
+    assert case.duration_s == 12.0 and case.scenario()["ambient"] == {"seed": 2}
+    result = run_campaign(spec, "pi+pod", tmp_path / "out", engine=ONE_WORKER,
+                          say=lambda _: None)
+    assert result.ran == 6  # four cases and two baseline runs
+    row = result.rows[result.keys["batch.two-faults.scenario.clean"]]
+    assert row["status"] == "ok" and row["damping_ratio"] is not None
+    assert len(row["signals"]["t"]) == 600  # its own 12 s
+    assert row["rms_ratio"] is not None
+    (tmp_path / "c.toml").write_text((tmp_path / "c.toml").read_text().replace(
+        "fault.json", "nowhere.json"))
+    with pytest.raises(CampaignError, match="cannot read scenario file"):
+        load_campaign(tmp_path / "c.toml")
+    (tmp_path / "bad.json").write_text(json.dumps({"name": "x", "colour": 1}))
+    with pytest.raises(CampaignError, match="unknown scenario fields"):
+        parse_campaign({**SMALL, "cases": {"scenarios": ["bad.json"]}}, tmp_path)
+
+
 def test_the_law_under_test_is_a_setting_or_a_law():
     assert campaign_setting("pi+st") == "pi+st"
     assert campaign_setting("pod") == "pi+pod"

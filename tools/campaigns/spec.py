@@ -7,8 +7,11 @@
     [cases]
     conditions = ["II"]              # Table I's conditions by name, and/or
     grid = {p78_mw = [150, 300], tie_km = [250, 400]}   # every P78 x tie-length pair
-    disturbances = ["A", "G"]        # Table I's letters
+    disturbances = ["A", "G"]        # Table I's letters, at every point
     start_s = 1.0
+    scenarios = ["my-fault.json"]    # and scenario files, each a case of its own (its
+                                     # condition, events, ambient, duration; disturbance
+                                     # "scenario"), relative to the campaign file
 
     [impairments.clean]              # a name and its impairments (none: the clean link)
     [impairments.delay-50ms]
@@ -45,7 +48,7 @@ from pathlib import Path
 from typing import Any
 
 from bridge.documents import read_document
-from emulator.scenarios import CONDITIONS, DISTURBANCES
+from emulator.scenarios import CONDITIONS, DEFAULT_DURATION_S, DISTURBANCES
 
 MODES = ("batch", "lockstep", "realtime")
 
@@ -111,11 +114,18 @@ class Impairment:
 
 @dataclass(frozen=True)
 class Point:
-    """An operating point: Table I's condition or a grid pair, named."""
+    """An operating point: Table I's condition or a grid pair, named; or a scenario file's
+    condition, with the file's document (its events instead of the disturbances)."""
 
     name: str
     p78_mw: float
     tie_km: float
+    document: tuple[tuple[str, Any], ...] | None = None
+    """The scenario file's fields, as a hashable value."""
+
+
+SCENARIO = "scenario"
+"""The disturbance of a scenario file's case: its own events."""
 
 
 @dataclass(frozen=True)
@@ -140,6 +150,8 @@ class Case:
 
     def scenario(self) -> dict:
         """The case as a scenario document (``emulator.scenarios``)."""
+        if self.point.document is not None:
+            return dict(self.point.document)
         return {"name": f"{self.point.name}-{self.disturbance}",
                 "condition": {"p78_mw": self.point.p78_mw, "tie_km": self.point.tie_km},
                 "events": [{**DISTURBANCES[self.disturbance], "start_s": self.start_s}],
@@ -190,13 +202,15 @@ class CampaignSpec:
             for point in self.points:
                 if point.name not in chosen["points"]:
                     continue
-                for disturbance in self.disturbances:
-                    if disturbance not in chosen["disturbances"]:
-                        continue
+                disturbances = [d for d in self.disturbances if d in chosen["disturbances"]] \
+                    if point.document is None else [SCENARIO]
+                duration = chosen["duration_s"] if point.document is None else float(
+                    dict(point.document).get("duration_s", DEFAULT_DURATION_S))
+                for disturbance in disturbances:
                     for impairment in self.impairments:
                         if impairment.name in chosen["impairments"]:
-                            out.append(Case(mode, point, disturbance, impairment,
-                                            chosen["duration_s"], self.start_s))
+                            out.append(Case(mode, point, disturbance, impairment, duration,
+                                            self.start_s))
         return out
 
 
@@ -221,11 +235,33 @@ def _names(value: Any, where: str, known: list[str]) -> list[str]:
     return list(value)
 
 
-def _points(raw: dict) -> tuple[Point, ...]:
+def _scenario_points(files: Any, folder: Path) -> list[Point]:
+    """A point per scenario file: its condition, named by the file's scenario name."""
+    from emulator.scenarios import ScenarioError, parse_scenario
+
+    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+        raise CampaignError(f"[cases] scenarios: give a list of scenario files, got {files!r}")
+    out = []
+    for name in files:
+        path = folder / name
+        document = read_document(path, "scenario file", CampaignError, "json")
+        try:
+            scenario = parse_scenario(document)
+        except ScenarioError as exc:
+            raise CampaignError(f"[cases] scenarios: {path}: {exc}") from None
+        if scenario.condition is None or not scenario.events:
+            raise CampaignError(f"[cases] scenarios: {path}: a case needs the UPFC system "
+                                f"(a condition) and a disturbance (events)")
+        out.append(Point(scenario.name, scenario.condition.p78_mw, scenario.condition.tie_km,
+                         tuple(sorted(document.items()))))
+    return out
+
+
+def _points(raw: dict, folder: Path) -> tuple[Point, ...]:
     if "conditions" in raw:
         names = _names(raw["conditions"], "[cases] conditions", list(CONDITIONS))
-    else:  # condition II by default, unless a grid is given
-        names = [] if "grid" in raw else ["II"]
+    else:  # condition II by default, unless a grid or scenario files are given
+        names = [] if {"grid", "scenarios"} & set(raw) else ["II"]
     points = [Point(name, CONDITIONS[name].p78_mw, CONDITIONS[name].tie_km) for name in names]
     grid = raw.get("grid")
     if grid is not None:
@@ -240,6 +276,7 @@ def _points(raw: dict) -> tuple[Point, ...]:
                 p = _number(p78, "[cases] grid.p78_mw", 1.0, 2000.0)
                 t = _number(tie, "[cases] grid.tie_km", 1.0, 5000.0)
                 points.append(Point(f"{p:g}MW-{t:g}km", p, t))
+    points += _scenario_points(raw.get("scenarios", []), folder)
     names = [p.name for p in points]
     if len(set(names)) != len(names):
         raise CampaignError(f"[cases]: operating points repeat: {names}")
@@ -330,18 +367,19 @@ def _criteria(raw: Any, modes: dict[str, dict], impairments: tuple[Impairment, .
     return tuple(out)
 
 
-def parse_campaign(source: dict) -> CampaignSpec:
-    """A campaign from its TOML form, every field checked."""
+def parse_campaign(source: dict, folder: Path = Path(".")) -> CampaignSpec:
+    """A campaign from its TOML form, every field checked; scenario files are read from
+    ``folder`` (the campaign file's)."""
     unknown = set(source) - {"name", "baseline", "duration_s", "cases", "impairments",
                              "modes", "criteria"}
     if unknown:
         raise CampaignError(f"unknown campaign fields: {sorted(unknown)}")
     cases = source.get("cases", {})
     if not isinstance(cases, dict) or set(cases) - {"conditions", "grid", "disturbances",
-                                                    "start_s"}:
-        raise CampaignError(f"[cases]: fields are conditions, grid, disturbances, start_s; "
-                            f"got {cases!r}")
-    points = _points(cases)
+                                                    "start_s", "scenarios"}:
+        raise CampaignError(f"[cases]: fields are conditions, grid, disturbances, start_s, "
+                            f"scenarios; got {cases!r}")
+    points = _points(cases, folder)
     disturbances = tuple(_names(cases.get("disturbances", ["A"]), "[cases] disturbances",
                                 list(DISTURBANCES)))
     start_s = _number(cases.get("start_s", 1.0), "[cases] start_s", 0.0, 60.0)
@@ -367,4 +405,4 @@ def parse_campaign(source: dict) -> CampaignSpec:
 
 
 def load_campaign(path: Path) -> CampaignSpec:
-    return parse_campaign(read_document(path, "campaign", CampaignError, "toml"))
+    return parse_campaign(read_document(path, "campaign", CampaignError, "toml"), path.parent)
