@@ -154,7 +154,8 @@ def _case_figure(title: str, runs: list[tuple[str, dict]], baseline: dict | None
     bottom.set_ylabel("u (pu)")
     bottom.set_xlabel("t (s)")
     top.set_title(title, fontsize=9)
-    top.legend(fontsize=7, ncol=3)
+    if top.get_legend_handles_labels()[0]:  # a group of skipped cases has nothing drawn
+        top.legend(fontsize=7, ncol=3)
     for ax in (top, bottom):
         ax.grid(alpha=0.3)
     fig.tight_layout()
