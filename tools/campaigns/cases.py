@@ -204,8 +204,14 @@ def _pair(case: Case, setting: str, law_params: dict, folder: Path, floor: dict 
     u = trajectory.column("u")
     counters = (stats.get("controller", {}).get("controller") or {}).get("counters") or {}
     scenario = parse_scenario(case.scenario())
-    completed = bool(np.isfinite(p78).all()) and t[-1] >= case.duration_s - 0.1
-    _measured(row, t, p78, u, scenario.disturbance_end_s(float(t[-1])), completed,
+    if t.size == 0 or t[-1] < case.duration_s - 0.1:
+        row.update(status="error", reason=f"the run's trajectory ends at "
+                                          f"{t[-1] if t.size else 0:.2f} s of "
+                                          f"{case.duration_s:g} s")
+        return
+    speed = trajectory.column("omega_G1")
+    synchronous = bool(np.isfinite(p78).all() and np.all(np.abs(speed - 1.0) <= 0.2))
+    _measured(row, t, p78, u, scenario.disturbance_end_s(float(t[-1])), synchronous,
               sum((counters.get("law_failures") or {}).values()))
     if case.mode == "realtime":
         row["timing"] = {"judged": verdict.get("timing_judged", False),

@@ -79,7 +79,8 @@ def judge_case(limit: Limit, case: Case, row: dict | None, baseline: dict | None
                         message, 0.0 if row is None else row.get("wall_s", 0.0))
 
     if row is None:
-        return judgment("error", "not run (the campaign was interrupted)")
+        return judgment("error", "no result: the campaign was interrupted, or the case's "
+                                 "worker died (run the campaign again to resume)")
     if row["status"] in ("skipped", "error"):
         return judgment(row["status"], row["reason"])
     if baseline is not None and baseline["status"] == "lost":
