@@ -3,7 +3,6 @@
 I-A (20 s batch, pi + the FMU), against the controller's 2 ms deadline; FMPy's calls into the
 binary (set the input, doStep, get the output) are the cost, the model is a few flops."""
 
-import gc
 import tempfile
 from pathlib import Path
 
@@ -13,7 +12,7 @@ from controller.fmu_law import FmuLaw
 from controller.laws import GuardedLaw
 from emulator.scenarios import builtin
 from tools.bench.fmu_build import build_fmu
-from tools.bench.suite import _percentiles, _time_calls
+from tools.bench.suite import collector_off, percentiles, time_calls
 from tools.drivers.batch import simulate
 
 DEADLINE_US = 2000.0
@@ -37,19 +36,13 @@ class _Recorded:
 def _steps_ns(law: FmuLaw, inputs: np.ndarray, repeats: int) -> np.ndarray:
     """Each step's wall time over ``repeats`` passes from a reset law, the collector off."""
     empty = np.empty(0)
-    gc.collect()
-    gc.freeze()
-    gc.disable()
-    try:
+    with collector_off():
         parts = []
         for _ in range(repeats):
             law.reset()
-            parts.append(_time_calls(
+            parts.append(time_calls(
                 lambda k: law.step(inputs[k, 0], inputs[k, 1], inputs[k, 2], empty),
                 len(inputs)))
-    finally:
-        gc.enable()
-        gc.unfreeze()
     return np.concatenate(parts)
 
 
@@ -64,7 +57,7 @@ def fmu_law_bench(repeats: int = 5) -> dict:
             recorded = _Recorded(law)
             simulate(builtin("I-A"), "pi", duration=20.0,
                      law=GuardedLaw(recorded, f"fmu{version}"))
-            step = _percentiles(_steps_ns(law, np.array(recorded.inputs), repeats))
+            step = percentiles(_steps_ns(law, np.array(recorded.inputs), repeats))
             result[f"fmi{version}"] = {"step": step,
                                        "p99_within_deadline": step["p99_us"] <= DEADLINE_US}
             law.close()

@@ -18,6 +18,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -46,14 +48,16 @@ JIT_TARGET_COLD_S = 60.0
 JIT_TARGET_WARM_S = 3.0
 
 
-def _percentiles(ns: np.ndarray) -> dict:
+def percentiles(ns: np.ndarray) -> dict:
+    """Per-call times (ns) as the benchmarks report them (us)."""
     us = ns / 1e3
     return {"n": int(us.size), "p50_us": float(np.percentile(us, 50)),
             "p99_us": float(np.percentile(us, 99)), "p999_us": float(np.percentile(us, 99.9)),
             "max_us": float(us.max()), "mean_us": float(us.mean())}
 
 
-def _time_calls(call, n: int) -> np.ndarray:
+def time_calls(call, n: int) -> np.ndarray:
+    """Each of ``call(0)`` .. ``call(n - 1)``'s wall time (ns)."""
     out = np.empty(n, dtype=np.int64)
     clock = time.perf_counter_ns
     for k in range(n):
@@ -61,6 +65,20 @@ def _time_calls(call, n: int) -> np.ndarray:
         call(k)
         out[k] = clock() - start
     return out
+
+
+@contextmanager
+def collector_off() -> Iterator[None]:
+    """The garbage collector out of the timed calls: a collection then frozen objects and no
+    collection until the block ends."""
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
+        gc.unfreeze()
 
 
 def _past(x: np.ndarray, k: int, count: int) -> np.ndarray:
@@ -74,7 +92,7 @@ def _controller_step(trace, params: dict, repeats: int) -> np.ndarray:
     parts = []
     for _ in range(repeats):
         ctl.reset()
-        parts.append(_time_calls(lambda k: ctl.step(trace.y[k], trace.y_ref[k]), n))
+        parts.append(time_calls(lambda k: ctl.step(trace.y[k], trace.y_ref[k]), n))
     return np.concatenate(parts)
 
 
@@ -94,7 +112,7 @@ def _identifier(trace, params: dict, repeats: int) -> np.ndarray:
     for _ in range(repeats):
         theta[:] = 0.0
         P[:] = np.eye(n) * cfg.p0
-        parts.append(_time_calls(lambda k: crls_update(
+        parts.append(time_calls(lambda k: crls_update(
             theta, P, phis[k], trace.y[k], 0.99, k >= cfg.constrain_after, cfg.beta0,
             beta_mode, cfg.n1_floor, cfg.p0, np.inf, work), trace.y.size))
     return np.concatenate(parts)
@@ -126,12 +144,12 @@ def _pole_shift(trace, params: dict, repeats: int) -> np.ndarray:
                            cfg.alpha_max, cfg.stab_margin, cfg.cond_max, tie, 1.0, omega,
                            mwork, pwork, zwork, work)
 
-    return np.concatenate([_time_calls(call, len(rows)) for _ in range(repeats)])
+    return np.concatenate([time_calls(call, len(rows)) for _ in range(repeats)])
 
 
 def _numpy_step(trace, params: dict, n: int) -> np.ndarray:
     ref = NumpySelfTuning(SelfTuningController(**params).config)
-    return _time_calls(lambda k: ref.step(trace.y[k], trace.y_ref[k]), n)
+    return time_calls(lambda k: ref.step(trace.y[k], trace.y_ref[k]), n)
 
 
 def plant_bench(repeats: int = 5) -> dict:
@@ -140,20 +158,14 @@ def plant_bench(repeats: int = 5) -> dict:
     plant = make_plant(scenario, "pi")
     n = round(scenario.duration_s / plant.dt)
     plant.step()
-    gc.collect()
-    gc.freeze()
-    gc.disable()
-    try:
+    with collector_off():
         steps = []
         for _ in range(repeats):
             plant.reset()
-            steps.append(_time_calls(lambda _k: plant.step(), n))
+            steps.append(time_calls(lambda _k: plant.step(), n))
         batch = [simulate(scenario, "pi+st").summary["wall_s"] for _ in range(repeats)]
-    finally:
-        gc.enable()
-        gc.unfreeze()
     result: dict[str, Any] = {
-        "scenario": "I-A", "dt_s": plant.dt, "step": _percentiles(np.concatenate(steps)),
+        "scenario": "I-A", "dt_s": plant.dt, "step": percentiles(np.concatenate(steps)),
         "batch_20s_pi_st_wall_s": {"min": min(batch), "median": float(np.median(batch)),
                                    "max": max(batch)},
         "target_step_median_us": PLANT_TARGET_MEDIAN_US, "target_batch_s": BATCH_TARGET_S}
@@ -428,10 +440,7 @@ def addon_bench(repeats: int = 5, variant: str = "pi+st") -> dict:
     trace = addon_trace(variant)
     inputs = trace["inputs"]
     make_addon(LAYOUT_TWO_AREA, variant).step(0.0)  # warm-up
-    gc.collect()
-    gc.freeze()
-    gc.disable()
-    try:
+    with collector_off():
         parts: list[np.ndarray] = []
         replayed: list[str] = []
         for _ in range(repeats):
@@ -442,20 +451,17 @@ def addon_bench(repeats: int = 5, variant: str = "pi+st") -> dict:
                 addon.step(inputs[k, 0], inputs[k, 1], inputs[k, 2])
                 states.append(addon.status)
 
-            parts.append(_time_calls(call, len(inputs)))
+            parts.append(time_calls(call, len(inputs)))
             replayed = states
-    finally:
-        gc.enable()
-        gc.unfreeze()
     ns = np.concatenate(parts)
     per_state = np.array(replayed * repeats)
     result = {"variant": variant,
               "trace": "210 MW / 400 km, ambient seed 1, 200 s: commissioning, a 3-phase "
-                       "fault at 50 s, 7-8b out from 80 s", "step": _percentiles(ns),
+                       "fault at 50 s, 7-8b out from 80 s", "step": percentiles(ns),
               "target_p99_us": TARGET_P99_US, "deadline_us": 2000.0,
               "states_replayed_as_recorded": replayed == trace["states"],
               "counters": trace["counters"],
-              "by_state": {state: _percentiles(ns[per_state == state])
+              "by_state": {state: percentiles(ns[per_state == state])
                            for state in dict.fromkeys(replayed)}}
     result["p99_within_target"] = result["step"]["p99_us"] <= TARGET_P99_US
     result["max_within_deadline"] = result["step"]["max_us"] <= 2000.0
@@ -495,23 +501,17 @@ def controller_bench(repeats: int = 5) -> dict:
     _controller_step(trace, params, 1)
     _identifier(trace, params, 1)
     _pole_shift(trace, params, 1)
-    gc.collect()
-    gc.freeze()
-    gc.disable()
-    try:
+    with collector_off():
         step = _controller_step(trace, params, repeats)
         ident = _identifier(trace, params, repeats)
         shift = _pole_shift(trace, params, repeats)
         numpy_step = _numpy_step(trace, params, trace.y.size)
-    finally:
-        gc.enable()
-        gc.unfreeze()
     result: dict[str, Any] = {
         "trace": "SISO plant (21), 60 s at Ts = 20 ms, seed 1, closed loop",
-        "step": _percentiles(step),
-        "identifier": _percentiles(ident),
-        "pole_shift": _percentiles(shift),
-        "numpy_step": _percentiles(numpy_step),
+        "step": percentiles(step),
+        "identifier": percentiles(ident),
+        "pole_shift": percentiles(shift),
+        "numpy_step": percentiles(numpy_step),
         "target_p99_us": TARGET_P99_US,
     }
     result["step_p99_within_target"] = result["step"]["p99_us"] <= TARGET_P99_US
