@@ -69,6 +69,28 @@ if os.environ.get("CI"):
     settings.load_profile("ci")
 
 
+def lockstep_equals_batch(tmp_path: Path, spec: str, params: dict[str, float],
+                          acts_above: float) -> None:
+    """``--law spec`` with ``params`` as the controller process in a 2 s lockstep run of I-A
+    and the same law in batch: P78 and u bit for bit, and u beyond ``acts_above`` (the law
+    acted)."""
+    from bridge.run_folder import read_trajectory
+    from controller.laws import guarded
+    from emulator.scenarios import builtin
+    from tools.drivers.batch import simulate
+    from tools.drivers.pair import run_pair
+
+    flags = [f for key, value in params.items() for f in ("--law-param", f"{key}={value}")]
+    assert run_pair("I-A", 2.0, tmp_path, mode="lockstep",
+                    extra_controller=["--law", spec, *flags]) == 0
+    trajectory = read_trajectory(tmp_path)
+    batch = simulate(builtin("I-A"), "pi", duration=2.0, law=guarded(spec, params))
+    assert trajectory.data.shape[0] == batch.data.shape[0] == 2000
+    np.testing.assert_array_equal(100.0 * trajectory.column("p78"), batch.column("p78_mw"))
+    np.testing.assert_array_equal(trajectory.column("u"), batch.column("delta_m_se"))
+    assert np.abs(batch.column("delta_m_se")).max() > acts_above, "the law acted"
+
+
 def _ipv6_loopback() -> bool:
     """Whether this machine can bind ::1 (some containers have no IPv6 at all)."""
     if not socket.has_ipv6:

@@ -10,14 +10,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import lockstep_equals_batch
 
-from bridge.run_folder import read_trajectory
 from controller.laws import GuardedLaw, LawError, guarded, make_law
 from emulator.scenarios import load_scenario
 from tools.analysis.ringdown import INTER_AREA_BAND_HZ, analyse, dominant_mode
 from tools.bench.fmu_build import build_fmu, compiler
 from tools.drivers.batch import simulate
-from tools.drivers.pair import run_pair
 from tools.studies.runs import analysis_window
 
 pytestmark = pytest.mark.skipif(compiler() is None,
@@ -122,15 +121,7 @@ def test_reset_restarts_the_fmu_from_its_initial_state(fmus):
 
 
 def test_lockstep_with_an_fmu_law_equals_batch_bit_for_bit(fmus, tmp_path):
-    spec = f"fmu:{fmus[2]}"
-    assert run_pair("I-A", 2.0, tmp_path, mode="lockstep",
-                    extra_controller=["--law", spec, "--law-param", "K=1.5"]) == 0
-    trajectory = read_trajectory(tmp_path)
-    batch = simulate(load_scenario("I-A"), "pi", duration=2.0, law=guarded(spec, {"K": 1.5}))
-    assert trajectory.data.shape[0] == batch.data.shape[0] == 2000
-    np.testing.assert_array_equal(100.0 * trajectory.column("p78"), batch.column("p78_mw"))
-    np.testing.assert_array_equal(trajectory.column("u"), batch.column("delta_m_se"))
-    assert np.abs(batch.column("delta_m_se")).max() > 0.01, "the law acted"
+    lockstep_equals_batch(tmp_path, f"fmu:{fmus[2]}", {"K": 1.5}, acts_above=0.01)
 
 
 def test_the_guard_counts_the_fmus_failures_and_the_run_goes_on(fmus):

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import lockstep_equals_batch
 
-from bridge.run_folder import read_trajectory
 from controller.laws import (
     HOLD_SAMPLES,
     GuardedLaw,
@@ -110,15 +110,7 @@ def test_a_failing_law_in_batch_is_counted_and_the_run_goes_on():
 
 
 def test_lockstep_with_a_law_equals_batch_bit_for_bit(tmp_path):
-    spec = f"{EXAMPLE}:make"
-    assert run_pair("I-A", 2.0, tmp_path, mode="lockstep",
-                    extra_controller=["--law", spec, "--law-param", "k=1.5"]) == 0
-    trajectory = read_trajectory(tmp_path)
-    batch = simulate(builtin("I-A"), "pi", duration=2.0, law=guarded(spec, {"k": 1.5}))
-    assert trajectory.data.shape[0] == batch.data.shape[0] == 2000
-    np.testing.assert_array_equal(100.0 * trajectory.column("p78"), batch.column("p78_mw"))
-    np.testing.assert_array_equal(trajectory.column("u"), batch.column("delta_m_se"))
-    assert np.abs(batch.column("delta_m_se")).max() > 0.1, "the law acted"
+    lockstep_equals_batch(tmp_path, f"{EXAMPLE}:make", {"k": 1.5}, acts_above=0.1)
 
 
 @pytest.mark.slow
