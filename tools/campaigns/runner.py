@@ -160,7 +160,7 @@ def run_campaign(spec: CampaignSpec, law: str, out: Path, law_params: dict | Non
     baselines = {bk: rows[k] for bk, k in base_keys.items() if k in rows}
     with_ratios(law_rows, baselines)
     judgments = judge(spec, law_rows, keys, baselines)
-    result = CampaignResult(spec, setting, params, {**rows, **law_rows}, keys, judgments, ran,
+    result = CampaignResult(spec, setting, params, rows, keys, judgments, ran,
                             interrupted, time.perf_counter() - started, floor, {})
     result.paths["results"] = _write_results(result, out)
     result.paths["junit"] = write_junit(result, out / "junit.xml")
