@@ -5,8 +5,10 @@ JUnit library), a resumed campaign running nothing again, lockstep cases equal t
 import json
 import math
 import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -230,8 +232,8 @@ def test_lockstep_cases_equal_their_batch_runs(tmp_path):
     for impairment in ("clean", "loss"):
         batch, lockstep = rows[f"batch.I.A.{impairment}"], rows[f"lockstep.I.A.{impairment}"]
         assert lockstep["status"] == "ok", lockstep["reason"]
-        for signal in ("p78_mw", "u"):
-            np.testing.assert_array_equal(lockstep["signals"][signal], batch["signals"][signal])
+        for column in ("p78_mw", "u"):
+            np.testing.assert_array_equal(lockstep["signals"][column], batch["signals"][column])
         # the emulator's clock and batch's time column differ in the last bit (1e-15 s), which
         # the mode's fit over time carries into the figures' last digits
         for name in ("damping_ratio", "p78_rms_mw", "control_effort", "settling_s"):
@@ -248,3 +250,40 @@ def test_the_example_acceptance_tests_run_under_pytest(tmp_path):
                           timeout=600)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "2 passed" in done.stdout
+
+
+def test_a_campaign_stopped_by_sigterm_leaves_its_reports_and_resumes(tmp_path):
+    """SIGTERM while the batch cases run: exit 130, the reports written from what finished,
+    and the same command then runs only the cases not done."""
+    campaign = tmp_path / "c.toml"
+    campaign.write_text(
+        'name = "stopped"\nduration_s = 10.0\n[cases]\nconditions = ["I", "II", "III", "IV"]\n'
+        'disturbances = ["A", "B", "C", "D", "E", "F", "G"]\n[modes.batch]\n'
+        '[criteria]\ndamping_ratio = {min = 0.0}\n')
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "tools.cli", "campaign", str(campaign), "--law", "pi+pod",
+               "--out", str(out), "--workers", "1", "--quiet"]
+    proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        journal = out / "journal.jsonl"
+        deadline = time.monotonic() + 120
+        while not (journal.exists() and journal.read_text().count("\n") >= 2):
+            assert time.monotonic() < deadline and proc.poll() is None, "no case finished"
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(60) == 130
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    results = json.loads((out / "results.json").read_text())
+    assert results["interrupted"] and not results["passed"]
+    done = results["ran"]
+    assert 2 <= done < 28 * 2  # 28 cases and their 28 baseline runs
+    assert JUnitXml.fromfile(str(out / "junit.xml")).tests == 28
+    assert (out / "report.html").read_text().startswith("<!DOCTYPE html>")
+    finished = {json.loads(line)["key"] for line in journal.read_text().splitlines()}
+    assert len(finished) == done
+    again = run_campaign(load_campaign(campaign), "pi+pod", out, engine=ONE_WORKER,
+                         say=lambda _: None)
+    assert again.ran == 56 - done
+    assert not again.interrupted and len(again.judgments) == 28
