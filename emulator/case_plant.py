@@ -5,11 +5,13 @@ The case's machines step on ``GridPlant``'s kernel (``rk4_step``), one step of `
 ``step()``. A scenario's topology changes act at the step boundary nearest their time, as
 ``GridPlant.simulate`` takes them, so a paced run's trajectory is the batch run's bit for bit.
 
-A case has no damping device yet (the UPFC is fixed to the Kundur plant, ``kundur-upfc``): the
-add-on input ``u`` that comes over the wire is held and recorded but acts on nothing, and the
-controller's input ``y`` is the centre-of-inertia speed deviation (each machine's speed
-deviation weighted by its inertia M = 2H on the system base), the one signal every case has.
-The measurement is that deviation and every machine's speed (pu).
+With a UPFC on one of its branches (``upfc``, ``emulator.upfc``) the add-on input ``u`` that
+comes over the wire is its series modulation's delta m_se, as on the Kundur plant; without one
+it is held and recorded but acts on nothing. The controller's input ``y`` is the declared
+signal's deviation from its operating point (``emulator.signals``: default the UPFC branch's
+power, or the centre-of-inertia speed deviation without a UPFC). The measurement is that
+deviation of the centre of inertia, every machine's speed (pu), then the declared signal and,
+with a UPFC, its line's power, m_se and v_dc.
 """
 
 from collections.abc import Sequence
@@ -19,18 +21,23 @@ import numpy as np
 
 from bridge.documents import read_document
 from bridge.wire import MAX_VALUES
+from emulator import dynamics as dyn
 from emulator.case import Case
 from emulator.grid import GridPlant, rk4_step
 from emulator.models import machine
 from emulator.plant import measurement_columns, run_measured
 from emulator.scenarios import Scenario, ScenarioError, parse_case_scenario
+from emulator.signals import COI as COI_SIGNAL
+from emulator.signals import Signal, parse_signal, wrapped
 
 FLAT = "flat"
 """The scenario of a case without events: its operating point held."""
 MAX_MACHINES = MAX_VALUES - 4
-"""The machines a measurement frame carries: its values are the controller's three inputs,
-the centre-of-inertia deviation and one speed per machine."""
+"""The machines a measurement frame carries without a declared signal or a UPFC: its values
+are the controller's three inputs, the centre-of-inertia deviation and one speed per machine
+(each declared signal and UPFC output takes one more)."""
 COI = "speed_coi_dev"
+UPFC_OUTPUTS = ("p_line", "m_se", "v_dc")
 
 
 def load_case_scenario(name_or_path: str | None, case: Case) -> Scenario:
@@ -47,14 +54,21 @@ def load_case_scenario(name_or_path: str | None, case: Case) -> Scenario:
 
 
 class CasePlant:
-    """A case's machines stepping at ``dt`` under a scenario's events."""
+    """A case's machines (and a UPFC, if it has one) stepping at ``dt`` under a scenario's
+    events, the controller's input the declared ``signal``."""
 
-    def __init__(self, case: Case, dt: float = 1e-3, scenario: Scenario | None = None) -> None:
-        self.grid = GridPlant.from_case(case)
+    def __init__(self, case: Case, dt: float = 1e-3, scenario: Scenario | None = None,
+                 upfc: str = "", signal: str | None = None, controls_on: bool = True) -> None:
+        declared = parse_signal(signal or (f"p:{upfc}" if upfc else COI_SIGNAL), case)
+        self.grid = GridPlant.from_case(case, upfc, controls_on=controls_on,
+                                        observe=declared.buses)
+        self.signal: Signal = declared
         n = len(self.grid.units)
-        if n > MAX_MACHINES:
+        extra = (signal is not None or bool(upfc)) + (len(UPFC_OUTPUTS) if upfc else 0)
+        if n > MAX_MACHINES - extra:
             raise ValueError(f"case {case.name} has {n} machines: a measurement frame carries "
-                             f"the speeds of {MAX_MACHINES} at most")
+                             f"the speeds of {MAX_MACHINES - extra} at most here")
+        self._extra = extra
         self.case = case
         self.dt = dt
         self.scenario = scenario or load_case_scenario(FLAT, case)
@@ -62,18 +76,28 @@ class CasePlant:
         self.u = 0.0
         self.time = 0.0
         self.x = self.grid.x0.copy()
-        self._work, self._cwork = self.grid.workspace()
+        self._work, self._cwork, self._alg = self.grid.workspace()
         self._tables = self.grid.tables
         self._omega_rows = self.grid.omega_rows
         inertia = self.grid.machine_params[:, machine.M]
         self._weights = inertia / inertia.sum()
-        self._changes = [(round(topology[0] / dt), self.grid.z_matrix(*topology[1:]))
-                         for topology in self.grid.topologies(self.events)]
+        topologies = self.grid.topologies(self.events)
+        self._changes = [(round(topology[0] / dt), self.grid.z_matrix(*topology[1:]),
+                          topology[2]) for topology in topologies]
+        self._ports = [self.grid.port(b) for b in declared.buses]
+        if declared.kind == "p" and declared.branch != upfc:
+            br = self.grid.power_flow.network.branch(declared.branch)
+            self._terminal = br.terminal_admittances()[:2]
         self.reset()
+        self.operating_value = self.signal_at(self.grid.x0)
+        """The signal at the operating point (intact network): y is the deviation from it."""
 
     @property
     def measurement_names(self) -> tuple[str, ...]:
-        return (COI, *(f"omega_{unit}" for unit in self.grid.units))
+        names = (COI, *(f"omega_{unit}" for unit in self.grid.units))
+        if self._extra:
+            names = (*names, self.signal.text)
+        return (*names, *UPFC_OUTPUTS) if self.grid.has_upfc else names
 
     def reset(self) -> None:
         self.x[:] = self.grid.x0
@@ -82,16 +106,21 @@ class CasePlant:
         self._k = 0
         self._next = 0
         self._z = self.grid.z_matrix()
+        self._open: tuple[str, ...] = ()
+        self._previous: np.ndarray | None = None
+        self._now: tuple[tuple[int, float], np.ndarray, np.ndarray] | None = None
         self._switch()
 
     def _switch(self) -> None:
         """The topology in force from step ``_k`` on."""
         while self._next < len(self._changes) and self._changes[self._next][0] <= self._k:
-            self._z = self._changes[self._next][1]
+            _, self._z, self._open = self._changes[self._next]
             self._next += 1
 
     def step(self) -> None:
-        rk4_step(self.x, self.dt, self._tables, self._z, self._work, self._cwork)
+        self._previous = self._angles()
+        rk4_step(self.x, self.dt, self._tables, self._z, self.u, self._work, self._cwork,
+                 self._alg)
         self._k += 1
         self.time = self._k * self.dt
         self._switch()
@@ -104,12 +133,67 @@ class CasePlant:
             ) -> None:
         run_measured(self, n, out, at, columns)
 
+    def _present(self) -> tuple[np.ndarray, np.ndarray]:
+        """The outputs and the ports' voltages at the present state and input (computed
+        once per step and input)."""
+        key = (self._k, self.u)
+        if self._now is None or self._now[0] != key:
+            alg, voltages, _ = self.grid.outputs(self.x, self._z, self.u)
+            self._now = (key, alg, voltages)
+        return self._now[1], self._now[2]
+
+    def _angles(self) -> np.ndarray:
+        return np.angle(self._present()[1][self._ports]) if self.signal.kind == "f" \
+            else np.zeros(0)
+
+    def signal_at(self, x: np.ndarray, u: float = 0.0) -> float:
+        """The declared signal at (x, u) on the intact network, for linearisation; for a
+        frequency, the angle (or angle difference) whose rate it is."""
+        alg, voltages, _ = self.grid.outputs(x, None, u)
+        return self._signal(x, alg, voltages, (), rate=False)
+
+    def _signal(self, x: np.ndarray, alg: np.ndarray, voltages: np.ndarray,
+                opened: tuple[str, ...], rate: bool = True) -> float:
+        """The declared signal's value from the state, the outputs and the ports' voltages
+        (``rate`` False: a frequency's angle)."""
+        s = self.signal
+        if s.kind == COI_SIGNAL:
+            return float(self._weights @ (x[self._omega_rows] - 1.0))
+        if s.kind == "p":
+            if s.branch == self.grid.upfc_branch:
+                return float(alg[dyn.A_PLINE])
+            if s.branch in opened:
+                return 0.0
+            v_from, v_to = voltages[self._ports]
+            yff, yft = self._terminal
+            return float((v_from * np.conj(yff * v_from + yft * v_to)).real)
+        angles = np.angle(voltages[self._ports])
+        if s.kind == "angle" or not rate:
+            return wrapped(angles[0] - angles[1]) if len(angles) == 2 else float(angles[0])
+        if self._previous is None:
+            return 0.0
+        rates = [wrapped(a - b) / (2 * np.pi * self.case.frequency_hz * self.dt)
+                 for a, b in zip(angles, self._previous, strict=True)]
+        return float(rates[0] - rates[1]) if len(rates) == 2 else float(rates[0])
+
     def measurement(self) -> np.ndarray:
         speeds = self.x[self._omega_rows]
-        return np.concatenate([[float(self._weights @ (speeds - 1.0))], speeds])
+        values = [float(self._weights @ (speeds - 1.0)), *speeds]
+        if self._extra:
+            alg, voltages = self._present()
+            values.append(self._signal(self.x, alg, voltages, self._open))
+            if self.grid.has_upfc:
+                values += [alg[dyn.A_PLINE], alg[dyn.A_MSE],
+                           self.x[self.x.size - dyn.N_UPFC + dyn.U_VDC]]
+        return np.array(values)
 
     def controller_inputs(self, measured: np.ndarray | None = None) -> tuple[float, float, float]:
-        """(the centre-of-inertia speed deviation, its reference 0, the add-on input held:
-        a case has no device it acts on)."""
-        y = (self.measurement() if measured is None else measured)[0]
-        return float(y), 0.0, float(self.u)
+        """(the declared signal's deviation from its operating point, its reference 0, the
+        add-on input: with a UPFC what the modulation limits let through now, else the input
+        held)."""
+        values = self.measurement() if measured is None else measured
+        if not self._extra:
+            return float(values[0]), 0.0, float(self.u)
+        y = values[len(self.grid.units) + 1] - self.operating_value
+        u = self._present()[0][dyn.A_U] if self.grid.has_upfc else self.u
+        return float(y), 0.0, float(u)

@@ -253,23 +253,35 @@ def converter_settings(x: np.ndarray, p: Record, u: float, out: np.ndarray) -> N
 
 
 @njit(cache=True, nogil=True)
+def converter_sources(x: np.ndarray, p: Record, setting: np.ndarray) -> tuple[complex, complex]:
+    """(rho_se, rho_sh): each converter's voltage per unit of V/|V| at its bus (the PLL
+    frame), from the settings and v_dc; the UPFC's states are the last ``N_UPFC`` of x."""
+    v_dc = x[x.shape[0] - N_UPFC + U_VDC]
+    return (setting[0] * p.k_se * v_dc * np.exp(1j * setting[1]),
+            setting[2] * p.k_sh * v_dc * np.exp(1j * setting[3]))
+
+
+@njit(cache=True, nogil=True)
+def pll_unit(a: complex, w: complex) -> complex:
+    """V/|V| at the converters' bus from V = a + w V/|V| (a: every other injection's
+    voltage there, w: the converters' own coupling), in closed form:
+    |V| = Re w + sqrt(|a|^2 - (Im w)^2), V/|V| = a / (|V| - w)."""
+    mag = w.real + np.sqrt(max(abs(a) ** 2 - w.imag ** 2, 0.0))
+    if not mag > 1e-6:
+        mag = 1e-6
+    return a / (mag - w)
+
+
+@njit(cache=True, nogil=True)
 def _add_upfc(x, n_gen, p, Zc, r7, setting, v_bus):
     """Add the converters' response to v_bus (which holds every other injection's)."""
-    base = x.shape[0] - N_UPFC
-    v_dc = x[base + U_VDC]
-    rho_se = setting[0] * p.k_se * v_dc * np.exp(1j * setting[1])
-    rho_sh = setting[2] * p.k_sh * v_dc * np.exp(1j * setting[3])
+    rho_se, rho_sh = converter_sources(x, p, setting)
     c_sh = n_gen  # column: unit injection at bus 7
     c_se = n_gen + 1  # column: unit injection at the series node
     # per unit of V7/|V7|: the bus-vector response to each converter
     g_se = rho_se / complex(0.0, p.x_se)
     g_sh = rho_sh / complex(0.0, p.x_sh)
-    w = Zc[r7, c_sh] * g_sh + (Zc[r7, c_se] - Zc[r7, c_sh]) * g_se
-    a = v_bus[r7]
-    mag = w.real + np.sqrt(max(abs(a) ** 2 - w.imag ** 2, 0.0))
-    if not mag > 1e-6:
-        mag = 1e-6
-    unit = a / (mag - w)  # V7 / |V7|
+    unit = pll_unit(v_bus[r7], Zc[r7, c_sh] * g_sh + (Zc[r7, c_se] - Zc[r7, c_sh]) * g_se)
     for i in range(v_bus.shape[0]):
         v_bus[i] += (Zc[i, c_sh] * g_sh + (Zc[i, c_se] - Zc[i, c_sh]) * g_se) * unit
     return rho_se * unit
@@ -339,6 +351,60 @@ def solve_network(x: np.ndarray, machines: np.ndarray, p: Record, Zc: np.ndarray
 
 
 @njit(cache=True, nogil=True)
+def upfc_derivatives(x: np.ndarray, p: Record, setting: np.ndarray, v7: complex,
+                     v_se: complex, i_line: complex, s_line: complex, dx: np.ndarray
+                     ) -> tuple[float, float]:
+    """The UPFC's state derivatives into dx (its last ``N_UPFC`` entries), from the bus
+    voltage v7 at the converters, the series voltage v_se, the line current i_line and power
+    s_line at the series node; returns the converters' real powers (p_se, p_sh). The DC
+    link's energy balance, the measurement lags and the Fig. 2 PI integrators (with
+    anti-windup at the series modulation's limits)."""
+    base = x.shape[0] - N_UPFC
+    v_dc = x[base + U_VDC]
+    v_sh = setting[2] * p.k_sh * v_dc * np.exp(1j * setting[3]) * (v7 / abs(v7))
+    i_sh = (v7 - v_sh) / complex(0.0, p.x_sh)
+    p_se = (v_se * np.conj(i_line)).real
+    p_sh = (v_sh * np.conj(i_sh)).real
+    t_m = p.t_meas
+    dx[base + U_VDC] = (p_sh - p_se - p.g_loss * v_dc * v_dc) / (
+        2.0 * p.h_dc * max(v_dc, 1e-3))
+    dx[base + U_PM] = (s_line.real - x[base + U_PM]) / t_m
+    dx[base + U_QM] = (s_line.imag - x[base + U_QM]) / t_m
+    dx[base + U_VM] = (abs(v7) - x[base + U_VM]) / t_m
+    dx[base + U_XP] = p.series_on * p.ki_p * (p.p_ref - x[base + U_PM])
+    dx[base + U_XQ] = p.series_on * p.ki_q * (p.q_ref - x[base + U_QM])
+    # anti-windup: at a modulation limit, stop integrating in the direction that presses it
+    v_q = p.v_q0 + x[base + U_XP]
+    v_d = p.v_d0 + x[base + U_XQ]
+    growing = v_d * dx[base + U_XQ] + v_q * dx[base + U_XP] > 0.0
+    if (setting[4] >= p.m_se_max and growing) or (
+            setting[4] <= p.m_se_min and not growing):
+        dx[base + U_XP] = 0.0
+        dx[base + U_XQ] = 0.0
+    dx[base + U_XV] = p.voltage_on * p.ki_v * (p.v_ref - x[base + U_VM])
+    dx[base + U_XDC] = p.ki_dc * (p.v_dc_ref - v_dc)
+    return p_se, p_sh
+
+
+@njit(cache=True, nogil=True)
+def converter_outputs(p: Record, setting: np.ndarray, s_line: complex, v7: complex,
+                      p_se: float, p_sh: float, alg: np.ndarray) -> None:
+    """The UPFC's outputs named in ALG_NAMES from the line's power to the converters'
+    settings (all but P78 and Q78, which the plant's tie defines)."""
+    alg[A_PLINE] = s_line.real
+    alg[A_QLINE] = s_line.imag
+    alg[A_V7] = abs(v7)
+    alg[A_MSE] = setting[0]
+    alg[A_DSE] = setting[1]
+    alg[A_MSH] = setting[2]
+    alg[A_DSH] = setting[3]
+    alg[A_PSE] = p_se
+    alg[A_PSH] = p_sh
+    # the add-on input that the modulation limits let through
+    alg[A_U] = setting[0] - _clip(setting[4], p.m_se_min, p.m_se_max)
+
+
+@njit(cache=True, nogil=True)
 def evaluate(x: np.ndarray, params: np.ndarray, Zc: np.ndarray, tie: np.ndarray, u: float,
              dx: np.ndarray, cwork: np.ndarray, v_bus: np.ndarray, setting: np.ndarray,
              alg: np.ndarray) -> None:
@@ -390,49 +456,17 @@ def evaluate(x: np.ndarray, params: np.ndarray, Zc: np.ndarray, tie: np.ndarray,
     i_b = (t.y_b + 0.5j * t.b_b) * v7 - t.y_b * v_bus[t.mid]
     s_line = v_out * np.conj(i_line)
     s78 = v7 * np.conj(i_line + i_b)
-    base = x.shape[0] - N_UPFC
     p_se = 0.0
     p_sh = 0.0
     if p.present:
-        v_dc = x[base + U_VDC]
-        v_sh = setting[2] * p.k_sh * v_dc * np.exp(1j * setting[3]) * (v7 / abs(v7))
-        i_sh = (v7 - v_sh) / complex(0.0, p.x_sh)
-        p_se = (v_se * np.conj(i_line)).real
-        p_sh = (v_sh * np.conj(i_sh)).real
-        t_m = p.t_meas
-        dx[base + U_VDC] = (p_sh - p_se - p.g_loss * v_dc * v_dc) / (
-            2.0 * p.h_dc * max(v_dc, 1e-3))
-        dx[base + U_PM] = (s_line.real - x[base + U_PM]) / t_m
-        dx[base + U_QM] = (s_line.imag - x[base + U_QM]) / t_m
-        dx[base + U_VM] = (abs(v7) - x[base + U_VM]) / t_m
-        dx[base + U_XP] = p.series_on * p.ki_p * (p.p_ref - x[base + U_PM])
-        dx[base + U_XQ] = p.series_on * p.ki_q * (p.q_ref - x[base + U_QM])
-        # anti-windup: at a modulation limit, stop integrating in the direction that presses it
-        v_q = p.v_q0 + x[base + U_XP]
-        v_d = p.v_d0 + x[base + U_XQ]
-        growing = v_d * dx[base + U_XQ] + v_q * dx[base + U_XP] > 0.0
-        if (setting[4] >= p.m_se_max and growing) or (
-                setting[4] <= p.m_se_min and not growing):
-            dx[base + U_XP] = 0.0
-            dx[base + U_XQ] = 0.0
-        dx[base + U_XV] = p.voltage_on * p.ki_v * (p.v_ref - x[base + U_VM])
-        dx[base + U_XDC] = p.ki_dc * (p.v_dc_ref - v_dc)
+        p_se, p_sh = upfc_derivatives(x, p, setting, v7, v_se, i_line, s_line, dx)
     else:
+        base = x.shape[0] - N_UPFC
         for i in range(N_UPFC):
             dx[base + i] = 0.0
     alg[A_P78] = s78.real
     alg[A_Q78] = s78.imag
-    alg[A_PLINE] = s_line.real
-    alg[A_QLINE] = s_line.imag
-    alg[A_V7] = abs(v7)
-    alg[A_MSE] = setting[0]
-    alg[A_DSE] = setting[1]
-    alg[A_MSH] = setting[2]
-    alg[A_DSH] = setting[3]
-    alg[A_PSE] = p_se
-    alg[A_PSH] = p_sh
-    # the add-on input that the modulation limits let through
-    alg[A_U] = setting[0] - _clip(setting[4], p.m_se_min, p.m_se_max)
+    converter_outputs(p, setting, s_line, v7, p_se, p_sh, alg)
 
 
 @njit(cache=True, nogil=True)

@@ -15,6 +15,17 @@ import numpy as np
 from numba import njit
 
 from emulator.case import Case, CaseError, DynamicModel
+from emulator.dynamics import (
+    A_P78,
+    A_Q78,
+    N_ALG,
+    UPFC_STATE_NAMES,
+    converter_outputs,
+    converter_settings,
+    converter_sources,
+    pll_unit,
+    upfc_derivatives,
+)
 from emulator.faults import fault_admittance, zero_sequence_impedance
 from emulator.models import (
     esdc2a,
@@ -38,6 +49,16 @@ from emulator.models.machine import OperatingPoint, rotation, rotor_frame
 from emulator.network import admittance_matrix
 from emulator.power_flow import PowerFlowResult, solve_power_flow
 from emulator.scenarios import Event
+from emulator.upfc import (
+    UpfcModel,
+    absent,
+    branch_operating_point,
+    kundur_tie_flow,
+    scaled_to_branch,
+    upfc_parameters,
+    upfc_powers,
+    with_series_node,
+)
 
 MACHINES = {"GENCLS": (machine.GENCLS, gencls), "GENROU": (machine.GENROU, genrou),
             "GENSAL": (machine.GENSAL, gensal), "SIXTH": (machine.SIXTH, sixth)}
@@ -55,9 +76,10 @@ ROLE = {"machine": MACHINES, "exciter": EXCITERS, "governor": GOVERNORS,
 KIND, OFFSET, GEN_BUS, EXCITER, GOVERNOR, STABILISER = range(6)
 """Columns of the machines' integer table (the controls' tables: KIND, OFFSET, MACHINE)."""
 Tables = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-               np.ndarray, np.ndarray]
+               np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 """The kernels' model tables (``GridPlant.tables``): machines, exciters, governors and
-stabilisers, each an integer table and its parameter rows."""
+stabilisers, each an integer table and its parameter rows; then the UPFC's record and its two
+ports."""
 FAULT_REACTANCE_PU = 1e-4
 """A bolted fault's reactance Zf (of any type), as ANDES's Fault model has it by default."""
 
@@ -104,18 +126,51 @@ class GridPlant:
     gen_bus_rows: np.ndarray
     """Network rows of the buses with machines (the Norton currents' buses)."""
     y_network: np.ndarray
-    """The network's admittance with loads and the machines' source admittances."""
+    """The network's admittance with loads, the machines' source admittances and the shunt
+    converter's."""
+    port_rows: np.ndarray
+    """Network rows of the ports, the buses whose voltages the kernel solves for: those with
+    machines (``gen_bus_rows``) first, then the UPFC's bus and series node, then the buses
+    observed (``port``)."""
+    upfc: np.ndarray
+    """The UPFC's record (``dynamics.UPFC_PARAMS``, length 1; ``present`` False: none)."""
+    upfc_ports: np.ndarray
+    """Its bus's and series node's ports."""
+    upfc_branch: str = ""
+    upfc_bus: int = 0
+    """The bus at the converters (the branch's from bus)."""
+    upfc_model: UpfcModel | None = None
     _z_cache: dict = field(default_factory=dict, repr=False)
 
     @classmethod
-    def from_case(cls, case: Case) -> "GridPlant":
-        return _build(case)
+    def from_case(cls, case: Case, upfc: str = "", model: UpfcModel | None = None,
+                  controls_on: bool = True, observe: Iterable[int] = ()) -> "GridPlant":
+        """The case as a plant; ``upfc``: a branch to put the UPFC on (its series converter
+        at the from end) with ``model``'s constants and gains (default: ``UpfcModel``'s, the
+        series loops' gains scaled to the branch's flow, ``emulator.upfc.scaled_to_branch``),
+        its PI loops acting (``controls_on``) or held; ``observe``: buses whose voltages the
+        kernel solves for besides (a signal's)."""
+        return _build(case, upfc, model, controls_on, tuple(observe))
 
     @property
     def tables(self) -> Tables:
         """The kernels' model tables, in their argument order."""
         return (self.machines, self.machine_params, self.exciters, self.exciter_params,
-                self.governors, self.governor_params, self.stabilisers, self.stabiliser_params)
+                self.governors, self.governor_params, self.stabilisers, self.stabiliser_params,
+                self.upfc, self.upfc_ports)
+
+    @property
+    def has_upfc(self) -> bool:
+        return bool(self.upfc_branch)
+
+    def port(self, bus: int) -> int:
+        """The port of a bus the kernel solves for (a machine's, the UPFC's or an observed
+        one)."""
+        row = self.power_flow.network.index(self.case.bus(bus).number)
+        hits = np.flatnonzero(self.port_rows == row)
+        if not hits.size:
+            raise ValueError(f"bus {bus} is not among the plant's ports (observe it)")
+        return int(hits[0])
 
     @property
     def omega_rows(self) -> np.ndarray:
@@ -145,7 +200,7 @@ class GridPlant:
             shunts = [(net.index(self.case.bus(f.bus).number),
                        self.fault_shunt(f, open_branches, load_steps)) for f in on]
             y = self._admittance(open_branches, load_steps, shunts)
-            rows = self.gen_bus_rows
+            rows = self.port_rows
             rhs = np.zeros((y.shape[0], rows.size), dtype=complex)
             rhs[rows, np.arange(rows.size)] = 1.0
             z = np.linalg.solve(y, rhs)[rows, :].T
@@ -215,19 +270,28 @@ class GridPlant:
         transformers = {br.name for br in self.case.branches if br.transformer}
         return z2, zero_sequence_impedance(live, bus, None, isolated, transformers), False
 
-    def workspace(self) -> tuple[np.ndarray, np.ndarray]:
-        """(work (7, n_states): RK4's slopes and stage state, then ``evaluate``'s
-        ``v_parts``; complex work (4, n_machines + n_gen_buses): its ``cwork``) for the
-        kernels (a case has at least two states per bus with machines)."""
-        n_c = self.machines.shape[0] + self.gen_bus_rows.size
-        return np.zeros((7, self.x0.size)), np.zeros((4, n_c), dtype=complex)
+    def workspace(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(work (8, width): RK4's slopes and stage state, then ``evaluate``'s ``v_parts``;
+        complex work (4, n_machines + n_ports): its ``cwork``; the outputs, N_ALG) for the
+        kernels."""
+        n_c = self.machines.shape[0] + self.port_rows.size
+        width = max(self.x0.size, self.port_rows.size, 5)
+        return np.zeros((8, width)), np.zeros((4, n_c), dtype=complex), np.zeros(N_ALG)
 
-    def f(self, x: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
-        """dx/dt at x (the intact network unless ``z`` says otherwise)."""
+    def f(self, x: np.ndarray, z: np.ndarray | None = None, u: float = 0.0) -> np.ndarray:
+        """dx/dt at (x, u) (the intact network unless ``z`` says otherwise)."""
+        return self.outputs(x, z, u)[2]
+
+    def outputs(self, x: np.ndarray, z: np.ndarray | None = None, u: float = 0.0
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(the outputs ``dynamics.ALG_NAMES`` (with a UPFC), the ports' voltages (complex),
+        dx/dt) at (x, u)."""
         dx = np.zeros_like(x)
-        work, cwork = self.workspace()
-        evaluate(x, dx, *self.tables, self.z_matrix() if z is None else z, cwork, work[5:])
-        return dx
+        work, cwork, alg = self.workspace()
+        evaluate(x, dx, *self.tables, self.z_matrix() if z is None else z, u, cwork, work[5:],
+                 alg)
+        n = self.port_rows.size
+        return alg, work[5, :n] + 1j * work[6, :n], dx
 
     def modes(self) -> list:
         """The electromechanical modes (0.1-3 Hz, mostly in rotor angles and speeds, as the
@@ -254,11 +318,11 @@ class GridPlant:
             tables[column] = table
         free: Tables = tuple(tables)  # type: ignore[assignment]
         dx = np.zeros_like(self.x0)
-        work, cwork = self.workspace()
+        work, cwork, alg = self.workspace()
         z = self.z_matrix()
 
         def f(x: np.ndarray) -> np.ndarray:
-            evaluate(x, dx, *free, z, cwork, work[5:])
+            evaluate(x, dx, *free, z, 0.0, cwork, work[5:], alg)
             return dx.copy()
 
         return jacobian(f, self.x0)
@@ -285,7 +349,7 @@ class GridPlant:
         from its time on (``topologies`` makes them from a scenario's)."""
         n = round(duration_s / dt)
         x = self.x0.copy()
-        work, cwork = self.workspace()
+        work, cwork, alg = self.workspace()
         omega = np.zeros((n + 1, len(self.units)))
         omega[0] = x[self.omega_rows]
         schedule = sorted(events, key=lambda e: e[0])
@@ -294,7 +358,7 @@ class GridPlant:
         for when, bus, opened, *steps in [*schedule, (duration_s, None, ())]:
             stop = min(n, round(when / dt))
             if stop > step:
-                t = rk4_run(stop - step, x, dt, t, self.tables, z, work, cwork,
+                t = rk4_run(stop - step, x, dt, t, self.tables, z, 0.0, work, cwork, alg,
                             self.omega_rows, omega, step + 1)
                 step = stop
             z = self.z_matrix(bus, opened, steps[0] if steps else ())
@@ -356,8 +420,32 @@ def _control(roles: dict[str, DynamicModel], role: str, label: str, offset: int,
     return len(rows) - 1
 
 
-def _build(case: Case) -> GridPlant:
-    pf = solve_power_flow(case.network())
+def _upfc_operating_point(case: Case, branch: str, model: UpfcModel | None
+                          ) -> tuple[PowerFlowResult, UpfcModel, int, int, complex, float]:
+    """(power flow with the UPFC on ``branch``, its model, its bus, its series node, the
+    line's power at the node, the series converter's real power). Without a model, Table
+    IV's UPFC rated to the branch's flow without it (``emulator.upfc.scaled_to_branch``)."""
+    net = case.network()
+    try:
+        bus = net.branch(branch).from_bus
+    except KeyError:
+        raise CaseError(f"--upfc {branch}: case {case.name} has no in-service branch of that "
+                        "name") from None
+    if model is None:
+        flow = solve_power_flow(net).branch_flow(branch)[0] / case.s_base_mva
+        model = scaled_to_branch(UpfcModel(), flow, kundur_tie_flow())
+    net, node = with_series_node(net, branch, model.x_se)
+    pf, p_se = branch_operating_point(net, model, bus, node, branch)
+    return pf, model, bus, node, upfc_powers(pf, model, bus, node, branch)[1], p_se
+
+
+def _build(case: Case, upfc_branch: str = "", model: UpfcModel | None = None,
+           controls_on: bool = True, observe: tuple[int, ...] = ()) -> GridPlant:
+    if upfc_branch:
+        pf, model, upfc_bus, node, s_line, p_se = _upfc_operating_point(case, upfc_branch,
+                                                                        model)
+    else:
+        pf = solve_power_flow(case.network())
     net = pf.network
     powers = _unit_powers(case, pf)
     base, fn = case.s_base_mva, case.frequency_hz
@@ -430,6 +518,23 @@ def _build(case: Case) -> GridPlant:
         m_params.append(row)
     if not tables["machine"][0]:
         raise GridModelError(f"case {case.name} has no machine with a dynamic model")
+    ports = list(gen_buses)
+    upfc_record = absent()
+    if upfc_branch:
+        assert model is not None
+        k = net.index(upfc_bus)
+        y[k, k] += 1.0 / complex(0.0, model.x_sh)
+        upfc_record, x_upfc = upfc_parameters(model, complex(pf.voltage[k]), s_line, p_se,
+                                              controls_on)
+        states.append(x_upfc)
+        names += [f"UPFC.{upfc_branch}.{s}" for s in UPFC_STATE_NAMES]
+        ports += [b for b in (upfc_bus, node) if b not in ports]
+    for bus in observe:
+        number = case.bus(bus).number
+        if number not in ports:
+            ports.append(number)
+    upfc_ports = np.array([ports.index(upfc_bus), ports.index(node)] if upfc_branch
+                          else [-1, -1], dtype=np.int64)
 
     def table(role: str, width: int) -> tuple[np.ndarray, np.ndarray]:
         rows, params = tables[role]
@@ -445,18 +550,26 @@ def _build(case: Case) -> GridPlant:
         case, pf, units, np.concatenate(states), names,
         *table("machine", machine.N_PARAMS), *table("exciter", widths["exciter"]),
         *table("governor", widths["governor"]), *table("stabiliser", widths["stabiliser"]),
-        np.array([net.index(b) for b in gen_buses], dtype=np.int64), y)
+        np.array([net.index(b) for b in gen_buses], dtype=np.int64), y,
+        np.array([net.index(b) for b in ports], dtype=np.int64), upfc_record, upfc_ports,
+        upfc_branch, upfc_bus if upfc_branch else 0, model if upfc_branch else None)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def evaluate(x: np.ndarray, dx: np.ndarray, machines: np.ndarray, mp: np.ndarray,
              exciters: np.ndarray, ep: np.ndarray, governors: np.ndarray, gp: np.ndarray,
-             stabilisers: np.ndarray, sp: np.ndarray, z: np.ndarray, cwork: np.ndarray,
-             v_parts: np.ndarray) -> None:
-    """dx = f(x): internal voltages from the states, the network's bus voltages from their
-    Norton currents, then every model's derivatives. ``z`` as ``GridPlant.z_matrix`` gives
-    it; ``cwork`` rows per machine: E, I (then the buses' Norton currents), V, e^{j delta};
-    ``v_parts`` rows: the bus voltages' real and imaginary parts (first n_gen_buses)."""
+             stabilisers: np.ndarray, sp: np.ndarray, upfc: np.ndarray, upfc_ports: np.ndarray,
+             z: np.ndarray, u: float, cwork: np.ndarray, v_parts: np.ndarray,
+             alg: np.ndarray) -> None:
+    """dx = f(x, u): internal voltages from the states, the ports' voltages from their
+    Norton currents (then the UPFC's response, if the plant has one), then every model's
+    derivatives. ``z`` as ``GridPlant.z_matrix`` gives it; ``cwork`` rows per machine: E, I
+    (then the ports' Norton currents), V, e^{j delta}; ``v_parts`` rows: the ports' voltages'
+    real and imaginary parts, then scratch (the converters' settings). ``upfc``: the UPFC's
+    record (``dynamics.UPFC_PARAMS``, length 1; ``present`` False without one), its bus's and
+    series node's ports in ``upfc_ports``, its states the last ``dynamics.N_UPFC`` of x, ``u``
+    its add-on input (delta m_se); ``alg`` receives ``dynamics.ALG_NAMES`` (P78 and Q78: the
+    power from the bus into the series converter, its branch's flow there)."""
     n_m = machines.shape[0]
     n_b = z.shape[1]
     e = cwork[0]
@@ -489,6 +602,26 @@ def evaluate(x: np.ndarray, dx: np.ndarray, machines: np.ndarray, mp: np.ndarray
         for r in range(n_b):
             v_re[r] += z_re[c, r] * i_re - z_im[c, r] * i_im
             v_im[r] += z_re[c, r] * i_im + z_im[c, r] * i_re
+    dev = upfc[0]
+    setting = v_parts[2]
+    unit = 0j
+    rho_se = 0j
+    if dev.present:
+        converter_settings(x, dev, u, setting)
+        rho_se, rho_sh = converter_sources(x, dev, setting)
+        g_se = rho_se / complex(0.0, dev.x_se)
+        g_sh = rho_sh / complex(0.0, dev.x_sh)
+        cb, cs = upfc_ports[0], upfc_ports[1]
+        # each port's voltage per unit of V/|V| at the bus: shunt injection there, series
+        # injection out of the bus into the series node
+        unit = pll_unit(complex(v_re[cb], v_im[cb]),
+                        complex(z_re[cb, cb], z_im[cb, cb]) * g_sh
+                        + complex(z_re[cs, cb] - z_re[cb, cb], z_im[cs, cb] - z_im[cb, cb]) * g_se)
+        for r in range(n_b):
+            w = (complex(z_re[cb, r], z_im[cb, r]) * g_sh
+                 + complex(z_re[cs, r] - z_re[cb, r], z_im[cs, r] - z_im[cb, r]) * g_se) * unit
+            v_re[r] += w.real
+            v_im[r] += w.imag
     for k in range(n_m):
         kind, o, b = machines[k, KIND], machines[k, OFFSET], machines[k, GEN_BUS]
         ex, gv, ps = machines[k, EXCITER], machines[k, GOVERNOR], machines[k, STABILISER]
@@ -544,37 +677,51 @@ def evaluate(x: np.ndarray, dx: np.ndarray, machines: np.ndarray, mp: np.ndarray
             gencls.derivatives(x, o, p, te, vf, tm, xad, dx)
         else:  # GENROU's swing and field winding are GENSAL's and SIXTH's
             genrou.derivatives(x, o, p, te, vf, tm, xad, dx)
+    if dev.present:
+        cb, cs = upfc_ports[0], upfc_ports[1]
+        v_bus = complex(v_re[cb], v_im[cb])
+        v_node = complex(v_re[cs], v_im[cs])
+        v_se = rho_se * unit
+        # through the series transformer, the line's current at the series node
+        i_line = (v_bus + v_se - v_node) / complex(0.0, dev.x_se)
+        s_line = v_node * np.conj(i_line)
+        p_se, p_sh = upfc_derivatives(x, dev, setting, v_bus, v_se, i_line, s_line, dx)
+        s_in = v_bus * np.conj(i_line)
+        alg[A_P78] = s_in.real
+        alg[A_Q78] = s_in.imag
+        converter_outputs(dev, setting, s_line, v_bus, p_se, p_sh, alg)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def rk4_step(x: np.ndarray, dt: float, tables: Tables, z: np.ndarray, work: np.ndarray,
-             cwork: np.ndarray) -> None:
-    """Advance x by dt (classical RK4, the network solved at every stage); ``tables`` as
-    ``GridPlant.tables``, ``z`` as ``GridPlant.z_matrix``, the work arrays as
-    ``GridPlant.workspace``."""
+def rk4_step(x: np.ndarray, dt: float, tables: Tables, z: np.ndarray, u: float,
+             work: np.ndarray, cwork: np.ndarray, alg: np.ndarray) -> None:
+    """Advance x by dt (classical RK4, the network solved at every stage) under the UPFC's
+    input u (held); ``tables`` as ``GridPlant.tables``, ``z`` as ``GridPlant.z_matrix``, the
+    work arrays as ``GridPlant.workspace`` (``alg``: the outputs' scratch, N_ALG; the
+    outputs at a state are ``GridPlant.outputs``')."""
     n = x.shape[0]
     k1, k2, k3, k4, xs, v_parts = work[0], work[1], work[2], work[3], work[4], work[5:]
-    evaluate(x, k1, *tables, z, cwork, v_parts)
+    evaluate(x, k1, *tables, z, u, cwork, v_parts, alg)
     for i in range(n):
         xs[i] = x[i] + 0.5 * dt * k1[i]
-    evaluate(xs, k2, *tables, z, cwork, v_parts)
+    evaluate(xs, k2, *tables, z, u, cwork, v_parts, alg)
     for i in range(n):
         xs[i] = x[i] + 0.5 * dt * k2[i]
-    evaluate(xs, k3, *tables, z, cwork, v_parts)
+    evaluate(xs, k3, *tables, z, u, cwork, v_parts, alg)
     for i in range(n):
         xs[i] = x[i] + dt * k3[i]
-    evaluate(xs, k4, *tables, z, cwork, v_parts)
+    evaluate(xs, k4, *tables, z, u, cwork, v_parts, alg)
     for i in range(n):
         x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def rk4_run(n: int, x: np.ndarray, dt: float, t: float, tables: Tables, z: np.ndarray,
-            work: np.ndarray, cwork: np.ndarray, rows: np.ndarray, out: np.ndarray,
-            at: int) -> float:
-    """``n`` steps from time ``t``, recording x[rows] after each into out[at + k]."""
+            u: float, work: np.ndarray, cwork: np.ndarray, alg: np.ndarray, rows: np.ndarray,
+            out: np.ndarray, at: int) -> float:
+    """``n`` steps from time ``t`` under u, recording x[rows] after each into out[at + k]."""
     for k in range(n):
-        rk4_step(x, dt, tables, z, work, cwork)
+        rk4_step(x, dt, tables, z, u, work, cwork, alg)
         t += dt
         for c in range(rows.size):
             out[at + k, c] = x[rows[c]]

@@ -107,6 +107,10 @@ class EmulatorOptions(ProcessOptions):
     case: str | None = None
     """A shipped case or a case file (``emulator.case_plant``; None or ``kundur-upfc``: the
     Kundur plant with its UPFC)."""
+    upfc: str | None = None
+    """On a case: the branch the UPFC sits on (None: the case file's, if any)."""
+    signal: str | None = None
+    """On a case: the controller's input (``emulator.signals``; None: its default)."""
     duration: float = 20.0
     dt: float = 1e-3
     publish_every: int = 1
@@ -137,16 +141,22 @@ def build_plant(options: EmulatorOptions):
     """(plant, layout, steps) for the scenario: ``siso``, a two-area scenario, or a scenario
     on a case."""
     if options.case is not None and options.case != KUNDUR_UPFC:
-        if plant_setting(options.controller) != PLANT_WITH_ADDON:
+        case = load_case(options.case)
+        upfc = options.upfc or case.upfc_branch
+        setting = plant_setting(options.controller)
+        if not upfc and setting != PLANT_WITH_ADDON:
             raise ValueError(f"--controller {options.controller}: case {options.case} has no "
-                             "UPFC to set; the control over the wire is held and recorded, "
-                             "no device acts on it yet")
+                             "UPFC to set (--upfc BRANCH puts one on a branch); the control "
+                             "over the wire is held and recorded, no device acts on it")
         if options.ambient or options.ambient_seed is not None:
             raise ValueError(f"--ambient: case {options.case} has no ambient load model (the "
                              "Kundur plant's)")
-        case = load_case(options.case)
-        return (CasePlant(case, options.dt, load_case_scenario(options.scenario, case)),
+        return (CasePlant(case, options.dt, load_case_scenario(options.scenario, case),
+                          upfc=upfc, signal=options.signal, controls_on=setting != "none"),
                 LAYOUT_CASE, round(options.duration / options.dt))
+    if options.upfc or options.signal:
+        raise ValueError("--upfc and --signal take --case CASE: the Kundur plant's UPFC is on "
+                         "L7_8a and its add-on's input is P78")
     if options.scenario == "siso":
         n = round(options.duration / SAMPLE_TIME_S)
         return SisoRig(n, seed=options.seed), LAYOUT_SISO, n
@@ -255,6 +265,8 @@ class Emulator(PacedProcess[EmulatorOptions]):
         names = legends(self.role, siso=self.layout == LAYOUT_SISO)
         if self.layout == LAYOUT_CASE:
             names["case/omega"] = list(self.plant.grid.units)
+            names["case/signal"] = [self.plant.signal.text, "y (deviation)"]
+            names["case/upfc"] = ["p_line", "m_se", "v_dc"]
         return names
 
     # --- wire -------------------------------------------------------------------------
@@ -362,8 +374,14 @@ class Emulator(PacedProcess[EmulatorOptions]):
             self.telemetry.add("plant/output", t, wall_s, (meas[0], meas[1]))
             self.telemetry.add("plant/m_se", t, wall_s, (self.plant.u, self.plant.u))
         elif self.layout == LAYOUT_CASE:
-            self.telemetry.add("case/omega", t, wall_s, tuple(meas[1:]))
+            n = len(self.plant.grid.units)
+            self.telemetry.add("case/omega", t, wall_s, tuple(meas[1:n + 1]))
             self.telemetry.add("case/coi", t, wall_s, (meas[0], self.plant.u))
+            if meas.size > n + 1:
+                self.telemetry.add("case/signal", t, wall_s,
+                                   (meas[n + 1], meas[n + 1] - self.plant.operating_value))
+            if self.plant.grid.has_upfc:
+                self.telemetry.add("case/upfc", t, wall_s, tuple(meas[n + 2:n + 5]))
         else:
             self.telemetry.add("plant/output", t, wall_s, (100 * meas[dyn.A_P78],
                                                            100 * meas[dyn.A_PLINE]))
@@ -578,6 +596,10 @@ class Emulator(PacedProcess[EmulatorOptions]):
         if self.layout == LAYOUT_SISO:
             return {"name": "y", "value": float(meas[0])}
         if self.layout == LAYOUT_CASE:
+            n = len(self.plant.grid.units)
+            if meas.size > n + 1:
+                signal = self.plant.signal
+                return {"name": f"{signal.text} ({signal.unit})", "value": float(meas[n + 1])}
             return {"name": "COI speed deviation (pu)", "value": float(meas[0])}
         return {"name": "P78 (MW)", "value": float(100 * meas[dyn.A_P78])}
 

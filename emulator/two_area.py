@@ -29,10 +29,20 @@ from emulator.network import (
     kundur_network,
 )
 from emulator.power_flow import PowerFlowError, PowerFlowResult, solve_power_flow
+from emulator.upfc import (
+    SOFT_GAINS,
+    UpfcModel,
+    hardware,
+    upfc_injection,
+    upfc_parameters,
+    upfc_powers,
+)
 
 PAPER_INERTIA_S = {"G1": 6.5, "G2": 6.5, "G3": 6.15, "G4": 6.15}
 """Table III (the textbook has 6.175 for G3 and G4)."""
 
+KUNDUR_LINE = "L13_8a"
+"""Tie circuit 7-8a beyond the UPFC's series node (the line the series loops control)."""
 LOAD_MODELS = ("impedance", "current-p")
 """impedance: constant impedance (the paper); current-p: the textbook's constant-current P
 with constant-impedance Q."""
@@ -95,66 +105,6 @@ class MachineModel:
     xl: float = 0.2
 
 
-TABLE_IV_GAINS = {"kp_p": 0.05, "ki_p": 1.0 / 0.32, "kp_q": 0.08, "ki_q": 1.0 / 0.44,
-                  "kp_v": 10.0, "ki_v": 1.0 / 0.01, "kp_dc": 0.2, "ki_dc": 1.0 / 0.1}
-"""The paper's Table IV PI parameters (tuned for operating condition I), read as PSCAD's PI
-block (Kp + 1/(s Ti): EMTDC's PI3 adds Kp x to the integral of x over Ti) with every
-quantity per unit on the UPFC's own 100 MVA (this model's base), 230 kV and 42.4 kV DC,
-angles in radians: series d loop (Q error -> in-phase v_d) Kp 0.08, Ti 0.44 s; series q loop
-(P error -> quadrature v_q) Kp 0.05, Ti 0.32 s; shunt AC bus (|V7| error -> m_sh) Kp 10,
-Ti 0.01 s; shunt DC link (v_dc error -> delta_sh) Kp 0.2, Ti 0.1 s. docs/ARCHITECTURE.md
-("PI controls") has the mapping and what these gains do to this model, measured."""
-SOFT_GAINS = {"kp_p": 0.01, "ki_p": 1.0, "kp_q": 0.01, "ki_q": 2.0, "kp_v": 0.0, "ki_v": 0.2,
-              "kp_dc": 0.05, "ki_dc": 1.0}
-"""The gains this project chose before it read Table IV (the ``pi-soft`` setting): stable and
-5.4-7.1 % inter-area damping over conditions I-IV, most of it through the DC link (a slow
-DC loop lets v_dc swing with the series converter's power, and v_dc scales the shunt
-converter's voltage: a reactive modulation at bus 7)."""
-
-
-@dataclass(frozen=True)
-class UpfcModel:
-    """UPFC constants (pu on 100 MVA, v_dc on its 42.4 kV base) and PI gains (default: the
-    paper's Table IV, ``TABLE_IV_GAINS``).
-
-    Table IV: both coupling transformers 100 MVA with 0.1 pu leakage; DC link 10 mF at
-    42.4 kV, so H_dc = C V_dc^2 / (2 S_base) = 0.090 s. The operating point injects ``v_q0`` in
-    quadrature with V7 (a leading series voltage that raises the transfer) at the paper's
-    steady-state m_se = 0.475, which fixes k_se = v_q0 / 0.475: m_se = 1 is a 0.105 pu
-    injection. k_sh = 2 puts the shunt converter near m_sh = 0.48.
-    """
-
-    x_se: float = 0.1
-    x_sh: float = 0.1
-    v_q0: float = 0.05
-    m_se0: float = 0.475
-    k_sh: float = 2.0
-    c_dc_f: float = 0.010
-    v_dc_kv: float = 42.4
-    g_loss: float = 0.001
-    t_meas: float = 0.01
-    kp_p: float = TABLE_IV_GAINS["kp_p"]
-    ki_p: float = TABLE_IV_GAINS["ki_p"]
-    kp_q: float = TABLE_IV_GAINS["kp_q"]
-    ki_q: float = TABLE_IV_GAINS["ki_q"]
-    kp_v: float = TABLE_IV_GAINS["kp_v"]
-    ki_v: float = TABLE_IV_GAINS["ki_v"]
-    kp_dc: float = TABLE_IV_GAINS["kp_dc"]
-    ki_dc: float = TABLE_IV_GAINS["ki_dc"]
-    m_se_max: float = 1.0
-    m_sh_max: float = 1.0
-    u_limit: float = 0.55
-    """|delta m_se| the add-on may apply (the paper's limit)."""
-
-    @property
-    def k_se(self) -> float:
-        return self.v_q0 / self.m_se0
-
-    @property
-    def h_dc(self) -> float:
-        return 0.5 * self.c_dc_f * (self.v_dc_kv * 1e3) ** 2 / (S_BASE_MVA * 1e6)
-
-
 @dataclass(frozen=True)
 class Condition:
     """An operating condition: inter-area transfer P78 (MW, both circuits, at bus 7) and the
@@ -165,40 +115,12 @@ class Condition:
     tie_km: float
 
 
-def _upfc_injection(net: Network, upfc: UpfcModel, p_shunt: float):
-    """Current injections of the UPFC at its operating point, for the power flow."""
-    r7 = net.index(7)
-    r13 = net.index(SERIES_NODE)
-    y_se = 1.0 / (1j * upfc.x_se)
-
-    def inject(V: np.ndarray) -> np.ndarray:
-        out = np.zeros_like(V)
-        unit = V[r7] / abs(V[r7])
-        i_s = 1j * upfc.v_q0 * unit * y_se
-        out[r7] -= i_s
-        out[r13] += i_s
-        out[r7] -= np.conj(p_shunt / V[r7])  # the shunt converter draws the series power
-        return out
-
-    return inject
-
-
-def _upfc_powers(pf: PowerFlowResult, upfc: UpfcModel) -> tuple[complex, complex, float]:
-    """(current into the series converter at bus 7, S of circuit a at node 13, P delivered by
-    the series converter) at the operating point."""
-    v7 = pf.bus_voltage(7)
-    v_se = 1j * upfc.v_q0 * v7 / abs(v7)
-    i_series = (v7 + v_se - pf.bus_voltage(SERIES_NODE)) / (1j * upfc.x_se)
-    s_line = pf.branch_flow("L13_8a")[0] / S_BASE_MVA
-    return i_series, s_line, float((v_se * np.conj(i_series)).real)
-
-
 def p78(pf: PowerFlowResult, upfc: UpfcModel | None = None) -> float:
     """Inter-area transfer out of bus 7 over both circuits (MW)."""
     circuit_b = pf.branch_flow("L7_12b")[0].real
     if upfc is None:
         return float(pf.branch_flow("L7_8a")[0].real + circuit_b)
-    i_series, _, _ = _upfc_powers(pf, upfc)
+    i_series, _, _ = upfc_powers(pf, upfc, 7, SERIES_NODE, KUNDUR_LINE)
     return float((pf.bus_voltage(7) * np.conj(i_series)).real * S_BASE_MVA + circuit_b)
 
 
@@ -214,13 +136,13 @@ def operating_point(condition: Condition, upfc: UpfcModel) -> tuple[PowerFlowRes
     for _ in range(30):
         try:
             net = kundur_network(condition.tie_km, x_series=upfc.x_se, area1_mw=area1[-1])
-            pf = solve_power_flow(net, injection=_upfc_injection(net, upfc, p_shunt),
+            pf = solve_power_flow(net, injection=upfc_injection(net, upfc, p_shunt, 7, SERIES_NODE),
                                   injection_rows=(net.index(7), net.index(SERIES_NODE)))
         except (PowerFlowError, NetworkDataError) as exc:
             raise PowerFlowError(
                 f"condition {condition.name} (P78 = {condition.p78_mw} MW over "
                 f"{condition.tie_km} km): {exc}") from None
-        _, _, p_se = _upfc_powers(pf, upfc)
+        _, _, p_se = upfc_powers(pf, upfc, 7, SERIES_NODE, KUNDUR_LINE)
         results.append(p78(pf, upfc) - condition.p78_mw)
         p_new = p_se + upfc.g_loss
         if abs(results[-1]) < 1e-3 and abs(p_new - p_shunt) < 1e-10:
@@ -287,7 +209,7 @@ class TwoAreaPlant:
         self.network = self.power_flow.network
         net = self.network
         self.gen_rows = np.array([net.index(g.bus) for g in net.generators])
-        line_a = net.branch("L13_8a" if self.has_upfc else "L7_8a")
+        line_a = net.branch(KUNDUR_LINE if self.has_upfc else "L7_8a")
         half_b = net.branch("L7_12b")
         self.tie_params = make_record(dyn.TIE_PARAMS, asdict(dyn.TieParams(
             bus7=net.index(7), series_out=net.index(SERIES_NODE if self.has_upfc else 7),
@@ -400,30 +322,14 @@ class TwoAreaPlant:
     def _upfc(self, p_se: float) -> tuple[np.ndarray, np.ndarray]:
         """The UPFC's parameter record and initial state; without a UPFC, only its hardware
         constants (``dynamics.UpfcParams``)."""
-        u = self.upfc
-        hardware: dict[str, float] = {"x_se": u.x_se, "x_sh": u.x_sh, "k_se": u.k_se,
-                                      "k_sh": u.k_sh, "h_dc": u.h_dc, "t_meas": u.t_meas}
-        x0 = np.zeros(dyn.N_UPFC)
-        x0[dyn.U_VDC] = 1.0
         if not self.has_upfc:
-            return make_record(dyn.UPFC_PARAMS,
-                               dict.fromkeys(dyn.UPFC_PARAMS.names or (), 0.0) | hardware), x0
-        pf = self.power_flow
-        v7 = pf.bus_voltage(7)
-        _, s_line, _ = _upfc_powers(pf, u)
-        p_shunt = p_se + u.g_loss
-        i_shunt = np.conj(p_shunt / v7)  # from bus 7 into the shunt converter
-        rho_sh = (v7 - 1j * u.x_sh * i_shunt) / (v7 / abs(v7))
-        params = dyn.UpfcParams(
-            **hardware, present=True, series_on=self.setting != "none",
-            voltage_on=self.setting != "none",
-            g_loss=u.g_loss, p_ref=s_line.real, q_ref=s_line.imag, v_ref=abs(v7), v_dc_ref=1.0,
-            kp_p=u.kp_p, ki_p=u.ki_p, kp_q=u.kp_q, ki_q=u.ki_q, kp_v=u.kp_v, ki_v=u.ki_v,
-            kp_dc=u.kp_dc, ki_dc=u.ki_dc, v_d0=0.0, v_q0=u.v_q0, m_sh0=abs(rho_sh) / u.k_sh,
-            delta_sh0=np.angle(rho_sh), m_se_min=0.0, m_se_max=u.m_se_max,
-            m_sh_max=u.m_sh_max, u_limit=u.u_limit)
-        x0[[dyn.U_PM, dyn.U_QM, dyn.U_VM]] = [s_line.real, s_line.imag, abs(v7)]
-        return make_record(dyn.UPFC_PARAMS, asdict(params)), x0
+            x0 = np.zeros(dyn.N_UPFC)
+            x0[dyn.U_VDC] = 1.0
+            return make_record(dyn.UPFC_PARAMS, dict.fromkeys(dyn.UPFC_PARAMS.names or (), 0.0)
+                               | hardware(self.upfc)), x0
+        _, s_line, _ = upfc_powers(self.power_flow, self.upfc, 7, SERIES_NODE, KUNDUR_LINE)
+        return upfc_parameters(self.upfc, self.power_flow.bus_voltage(7), s_line, p_se,
+                               self.setting != "none")
 
     def network_matrix(self, network: Network, shunts: dict[int, complex] | None = None,
                        isolated: list[int] | None = None) -> np.ndarray:

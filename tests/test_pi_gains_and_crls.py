@@ -6,7 +6,8 @@ import json
 import pytest
 
 from emulator.scenarios import CONDITIONS
-from emulator.two_area import SOFT_GAINS, TABLE_IV_GAINS, TwoAreaPlant
+from emulator.two_area import TwoAreaPlant
+from emulator.upfc import SOFT_GAINS, TABLE_IV_GAINS
 from tools.cli import main
 from tools.studies.adaptive import AdaptiveStudy, law_modes
 from tools.studies.crls import VARIANTS, crls_study

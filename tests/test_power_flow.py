@@ -57,11 +57,12 @@ def test_impossible_transfer_does_not_converge():
 def test_the_injection_is_differentiated_only_where_it_acts():
     """The UPFC's injection touches buses 7 and 13 only: differentiating those two columns
     gives the same Newton iterates as every column, bit for bit."""
-    from emulator.two_area import SERIES_NODE, UpfcModel, _upfc_injection
+    from emulator.two_area import SERIES_NODE
+    from emulator.upfc import UpfcModel, upfc_injection
 
     upfc = UpfcModel()
     net = kundur_network(300.0, x_series=upfc.x_se, area1_mw=1400.0)
-    inject = _upfc_injection(net, upfc, 0.01)
+    inject = upfc_injection(net, upfc, 0.01, 7, SERIES_NODE)
     every = solve_power_flow(net, injection=inject)
     touched = solve_power_flow(net, injection=inject,
                                injection_rows=(net.index(7), net.index(SERIES_NODE)))

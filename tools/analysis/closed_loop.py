@@ -29,11 +29,64 @@ def linearise(condition: str = "II", dt: float = 1e-3) -> dict:
     names = [g.name for g in plant.network.generators]
     modes = electromechanical_modes(A, names)
     inter_area = min(modes, key=lambda m: m.freq_hz)
-    return {"A": A, "B": B, "C": C, "D": D, "mode": inter_area, "names": names}
+    return {"A": A, "B": B, "C": C, "D": D, "mode": inter_area, "names": names,
+            "label": f"condition {condition}"}
+
+
+INTER_AREA_MAX_HZ = 1.0
+"""Electromechanical modes below this are taken as inter-area (Kundur 1994, 12.1: inter-area
+modes 0.1-1 Hz, local plant modes 0.8-2.0 Hz; the 68-bus system's four inter-area modes are
+its four below 0.8 Hz, its lowest local one 1.08 Hz)."""
+LEAST_DAMPED = "least-damped"
+
+
+def pick_mode(modes: list, choice: str = LEAST_DAMPED):
+    """The mode a damping law is tuned for: the least damped inter-area mode, or (a number,
+    Hz) the electromechanical mode nearest that frequency."""
+    if choice == LEAST_DAMPED:
+        inter_area = [m for m in modes if m.freq_hz < INTER_AREA_MAX_HZ]
+        if not inter_area:
+            raise ValueError(f"no electromechanical mode below {INTER_AREA_MAX_HZ} Hz (an "
+                             "inter-area mode): give --mode FREQ_HZ")
+        return min(inter_area, key=lambda m: m.damping_ratio)
+    try:
+        hz = float(choice)
+    except ValueError:
+        raise ValueError(f"--mode {choice!r}: give {LEAST_DAMPED} or a frequency in Hz") \
+            from None
+    return min(modes, key=lambda m: abs(m.freq_hz - hz))
+
+
+@cache
+def linearise_case(case: str, upfc: str, signal: str | None = None,
+                   mode: str = LEAST_DAMPED) -> dict:
+    """As ``linearise`` for a case with a UPFC on branch ``upfc``: A, B (its add-on input
+    delta m_se), C and D of the declared ``signal`` (``emulator.signals``; a frequency as its
+    angle's rate, C A / omega_0 and C B / omega_0), and the mode ``pick_mode`` picks."""
+    from emulator.case import load_case
+    from emulator.case_plant import CasePlant
+
+    if not upfc:
+        raise ValueError(f"case {case}: a damping law needs a device to act on (--upfc BRANCH)")
+    plant = CasePlant(load_case(case), upfc=upfc, signal=signal)
+    grid = plant.grid
+    x0 = grid.x0.copy()
+    A = grid.state_matrix()
+    du = 1e-4
+    B = (grid.f(x0, u=du) - grid.f(x0, u=-du)) / (2 * du)
+    C = jacobian(lambda x: np.array([plant.signal_at(x)]), x0)[0]
+    D = float((plant.signal_at(x0, du) - plant.signal_at(x0, -du)) / (2 * du))
+    if plant.signal.kind == "f":
+        omega_0 = 2 * np.pi * plant.case.frequency_hz
+        C, D = C @ A / omega_0, float(C @ B) / omega_0
+    modes = grid.modes()
+    return {"A": A, "B": B, "C": C, "D": D, "mode": pick_mode(modes, mode),
+            "names": grid.units, "modes": modes,
+            "label": f"{plant.case.name}, UPFC on {upfc}, {plant.signal.text}"}
 
 
 def residue(lin: dict) -> complex:
-    """The inter-area mode's residue from the add-on input to P78."""
+    """The inter-area mode's residue from the add-on input to the law's input (P78)."""
     eigenvalues, right = np.linalg.eig(lin["A"])
     i = int(np.argmin(np.abs(eigenvalues - lin["mode"].eigenvalue)))
     left = np.linalg.inv(right)
@@ -71,6 +124,16 @@ def closed_loop(lin: dict, discrete: tuple[np.ndarray, np.ndarray],
     M[n + 1:, n + 1:] = Ap
     M[n + 1:] += np.outer(Bp, y_row)
     return np.linalg.eigvals(M)
+
+
+def open_radius(lin: dict, ts: float) -> float:
+    """The open loop's spectral radius at ``ts`` without the mode a law is tuned for (nor
+    the angle reference's z = 1): what the plant does on its own that no law is asked to
+    fix."""
+    s = np.linalg.eigvals(lin["A"])
+    others = s[np.abs(s - lin["mode"].eigenvalue) > 1e-6]
+    others = others[np.abs(others - np.conj(lin["mode"].eigenvalue)) > 1e-6]
+    return spectral_radius(np.exp(others * ts))
 
 
 def spectral_radius(z: np.ndarray) -> float:

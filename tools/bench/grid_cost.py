@@ -99,11 +99,11 @@ def step_cost(plant: GridPlant, calls: int) -> dict:
     """One rk4_step's wall time at dt = 1 ms on the intact network (warm, GC off)."""
     x = plant.x0.copy()
     z = plant.z_matrix()
-    work, cwork = plant.workspace()
+    work, cwork, alg = plant.workspace()
     tables = plant.tables
-    rk4_step(x, DT_S, tables, z, work, cwork)  # compile or load the kernel
+    rk4_step(x, DT_S, tables, z, 0.0, work, cwork, alg)  # compile or load the kernel
     with collector_off():
-        ns = time_calls(lambda _k: rk4_step(x, DT_S, tables, z, work, cwork), calls)
+        ns = time_calls(lambda _k: rk4_step(x, DT_S, tables, z, 0.0, work, cwork, alg), calls)
     return percentiles(ns)
 
 
@@ -409,11 +409,11 @@ def _child(name: str, priority: int, cpu: int, period_s: float, steps: int,
     switches = [(round(when / period_s), plant.z_matrix(bus, opened))
                 for when, bus, opened in _events(fault)]
     x = plant.x0.copy()
-    work, cwork = plant.workspace()
+    work, cwork, alg = plant.workspace()
     z = plant.z_matrix()
     warm = x.copy()
     for _ in range(10):
-        rk4_step(warm, period_s, tables, z, work, cwork)
+        rk4_step(warm, period_s, tables, z, 0.0, work, cwork, alg)
     late = np.zeros(steps, dtype=np.int64)
     spent = np.zeros(steps, dtype=np.int64)
     overruns = Overruns(MAX_CATCHUP, period_s)
@@ -432,7 +432,7 @@ def _child(name: str, priority: int, cpu: int, period_s: float, steps: int,
             z = switches[nxt][1]
             nxt += 1
         began = now()
-        rk4_step(x, period_s, tables, z, work, cwork)
+        rk4_step(x, period_s, tables, z, 0.0, work, cwork, alg)
         done = now()
         spent[k] = done - began
         deadline = clock.deadline_ns(clock.k + 1)

@@ -311,14 +311,41 @@ def secured_session(args: argparse.Namespace, role: str, listen: bool) -> Sessio
 
 
 def add_case_argument(parser: argparse.ArgumentParser) -> None:
-    """``--case``: the plant a real-time or lockstep run paces (``--scenario`` then names
-    ``flat`` or a scenario file of the case's own buses and branches)."""
+    """``--case``, ``--upfc`` and ``--signal``: the plant a run paces (``--scenario`` then
+    names ``flat`` or a scenario file of the case's own buses and branches), the branch its
+    UPFC sits on and the controller's input."""
     parser.add_argument("--case", metavar="CASE",
                         help="a shipped case (upfc-hil case list) or a case file: its machines "
-                             "from the model library, without a UPFC (the control over the "
-                             "wire is held and recorded; the controller's y is the "
-                             "centre-of-inertia speed deviation); default kundur-upfc, the "
-                             "Kundur plant with its UPFC")
+                             "from the model library, with a UPFC if --upfc or the case file "
+                             "puts one on a branch (else the control over the wire is held "
+                             "and recorded); default kundur-upfc, the Kundur plant with its "
+                             "UPFC")
+    add_upfc_arguments(parser)
+
+
+def add_upfc_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--upfc BRANCH`` and ``--signal NAME`` on a case (``emulator.signals``)."""
+    parser.add_argument("--upfc", metavar="BRANCH",
+                        help="with --case: put the UPFC on this branch (its series converter "
+                             "at the from end; default: the case file's upfc_branch), its PI "
+                             "gains Table IV's scaled to the branch's flow")
+    parser.add_argument("--signal", metavar="NAME",
+                        help="with --case: the controller's input, coi, p:BRANCH, "
+                             "angle:BUS-BUS, f:BUS or f:BUS-BUS (default: p of the UPFC's "
+                             "branch, or coi without a UPFC)")
+
+
+def case_upfc(args: argparse.Namespace, case) -> str:
+    """The branch the UPFC sits on for a run on ``case``: --upfc, else the case file's."""
+    return args.upfc or case.upfc_branch
+
+
+def refuse_upfc_flags(args: argparse.Namespace) -> None:
+    """--upfc and --signal name a case's branch and buses: the Kundur plant's are fixed."""
+    for flag in ("upfc", "signal"):
+        if getattr(args, flag, None):
+            raise ValueError(f"--{flag} takes --case CASE: the Kundur plant's UPFC is on "
+                             "L7_8a and its add-on's input is P78")
 
 
 def scenario_of(args: argparse.Namespace) -> str:

@@ -4,7 +4,12 @@ import argparse
 import json
 
 from bridge.wire import WITHOUT_ADDON
-from tools.cli.arguments import add_plant_model_arguments
+from tools.cli.arguments import (
+    add_plant_model_arguments,
+    add_upfc_arguments,
+    case_upfc,
+    refuse_upfc_flags,
+)
 
 HELP = "electromechanical modes of the linearised plant"
 
@@ -16,6 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a shipped case (upfc-hil case list) or a case file instead: its "
                              "machines, exciters and governors from the model library (default "
                              "kundur-upfc: the plant of the condition given)")
+    add_upfc_arguments(parser)
     parser.add_argument("--controller", choices=WITHOUT_ADDON, default="pi",
                         help="none, pi (Table IV's gains) or pi-soft (the earlier gains)")
     parser.add_argument("--json", action="store_true", help="print the modes as JSON")
@@ -27,6 +33,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.case is not None and args.case != KUNDUR_UPFC:
         return _case_modes(args)
+    refuse_upfc_flags(args)
     if args.condition is None:
         raise ValueError("modes: give a condition (textbook, I-IV) or --case CASE")
     from emulator.modes import electromechanical_modes, jacobian
@@ -59,14 +66,21 @@ def _case_modes(args: argparse.Namespace) -> int:
 
     if args.condition is not None:
         raise ValueError("modes: give a condition or --case, not both")
-    plant = GridPlant.from_case(load_case(args.case))
+    case = load_case(args.case)
+    upfc = case_upfc(args, case)
+    if args.controller == "pi-soft" or (args.controller != "pi" and not upfc):
+        raise ValueError(f"modes --case: --controller {args.controller} sets a UPFC's PI "
+                         "loops (none or pi, with --upfc BRANCH)")
+    plant = GridPlant.from_case(case, upfc, controls_on=args.controller == "pi")
     modes = plant.modes()
+    device = f", UPFC on {upfc} under {args.controller}" if upfc else ""
     if args.json:
         print(json.dumps({"case": plant.case.name, "machines": plant.units,
+                          "upfc": upfc or None, "controller": args.controller if upfc else None,
                           "modes": [m.as_dict() for m in modes]}, indent=2))
         return 0
-    _print(f"electromechanical modes of {plant.case.name} ({len(plant.units)} machines, "
-           f"{plant.x0.size} states)", modes)
+    _print(f"electromechanical modes of {plant.case.name}{device} ({len(plant.units)} "
+           f"machines, {plant.x0.size} states)", modes)
     return 0
 
 

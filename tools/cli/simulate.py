@@ -13,8 +13,11 @@ from tools.cli.arguments import (
     add_law_arguments,
     add_link_arguments,
     add_plant_model_arguments,
+    add_upfc_arguments,
+    case_upfc,
     controller_setting,
     positive_float,
+    refuse_upfc_flags,
     setting_and_law,
     writable_dir,
 )
@@ -31,9 +34,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "file whose events name the case's buses and branches)")
     parser.add_argument("--case", metavar="CASE",
                         help="a shipped case (upfc-hil case list) or a case file: its machines "
-                             "and controls from the model library, without a UPFC; writes "
-                             "run.csv and run.rrd to --out (default kundur-upfc: the Kundur "
-                             "plant with its UPFC, as without --case)")
+                             "and controls from the model library, with a UPFC if --upfc (or "
+                             "the case file) puts one on a branch; writes run.csv and run.rrd "
+                             "to --out (default kundur-upfc: the Kundur plant with its UPFC, "
+                             "as without --case)")
+    add_upfc_arguments(parser)
     parser.add_argument("--controller", type=controller_setting, default="pi",
                         metavar="none|pi|pi-soft|pi+st|pi+st-frozen|pi+st-fixed|pi+st-spec|"
                                 "pi+LAW",
@@ -61,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.case is not None and args.case != KUNDUR_UPFC:
         return _case_run(args)
+    refuse_upfc_flags(args)
     if args.scenario is None:
         raise ValueError("simulate: give a scenario (or --case CASE)")
     from bridge.wire import LAYOUT_TWO_AREA
@@ -132,6 +138,59 @@ def _fault_report(plant, scenario) -> list[dict]:
     return out
 
 
+def _case_loop_run(args: argparse.Namespace, case, upfc: str) -> int:
+    """A batch closed loop of a case's UPFC under none, pi or pi+LAW, its declared signal's
+    ringdown read by the matrix pencil (``tools.studies.grid_damping``)."""
+    import numpy as np
+
+    from bridge.documents import read_document
+    from bridge.recording import save_columns
+    from controller.laws import law_choice
+    from emulator.case_plant import FLAT
+    from emulator.scenarios import ScenarioError
+    from tools.studies.grid_damping import CaseLoop, run_case_loop
+
+    setting, law = setting_and_law(args.controller, args.law)
+    chosen = law_choice(law, args.law_param, args.law_file)
+    if chosen is not None:
+        setting = f"pi+{chosen[0]}"
+    scenario = {"name": FLAT} if args.scenario in (None, FLAT) else \
+        read_document(Path(args.scenario), "scenario file", ScenarioError, "json")
+    duration = args.duration or float(scenario.get("duration_s", 20.0))
+    spec = CaseLoop(args.case, upfc, scenario, setting, args.signal, duration_s=duration,
+                    dt=args.dt, delay_s=args.delay, meas_delay_s=args.meas_delay,
+                    law_params=tuple(sorted((chosen or ("", {}))[1].items())))
+    result = run_case_loop(spec)
+    summary = {"case": case.name, "upfc": upfc, "signal": result.names[-4],
+               "controller": setting, "scenario": scenario.get("name", "scenario"),
+               "steps": int(result.t.size), "wall_s": result.wall_s,
+               "ringdown": result.ringdown, "outputs": {}}
+    if args.out:
+        out = writable_dir(args.out)
+        csv = out / "run.csv"
+        np.savetxt(csv, np.column_stack([result.t, result.data]), delimiter=",",
+                   fmt="%.10g", header=",".join(["t_s", *result.names]), comments="")
+        n = sum(name.startswith("omega_") for name in result.names)
+        rrd = save_columns(out / "run.rrd", f"{case.name}-{summary['scenario']}", result.t,
+                           {"case/omega": result.data[:, 1:n + 1],
+                            "case/upfc": result.data[:, -3:]},
+                           {"case/omega": [x[len("omega_"):] for x in result.names[1:n + 1]],
+                            "case/upfc": list(result.names[-3:])})
+        summary["outputs"] = {"csv": str(csv), "rrd": str(rrd)}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        ring = result.ringdown
+        mode = (f"{ring['freq_hz']:.3f} Hz at {100 * ring['damping_ratio']:.2f} % damping"
+                if "freq_hz" in ring else ring["error"])
+        print(f"{case.name}, UPFC on {upfc} under {setting}, {summary['scenario']}: "
+              f"{summary['steps']} steps in {result.wall_s:.2f} s; {summary['signal']}'s "
+              f"ringdown from {ring['window_s'][0]:.2f} s: {mode}")
+        if summary["outputs"]:
+            print("wrote " + ", ".join(summary["outputs"].values()))
+    return 0
+
+
 def _case_run(args: argparse.Namespace) -> int:
     """A batch run of a case under a scenario of its own names (no UPFC, no controller)."""
     import time
@@ -143,10 +202,13 @@ def _case_run(args: argparse.Namespace) -> int:
     from emulator.case_plant import load_case_scenario
     from emulator.grid import GridPlant
 
-    if args.controller != "pi" or args.law is not None or args.law_file is not None:
-        raise ValueError("simulate --case: a case has no UPFC or damping controller yet; "
-                         "leave --controller and --law out")
     case = load_case(args.case)
+    upfc = case_upfc(args, case)
+    if upfc:
+        return _case_loop_run(args, case, upfc)
+    if args.controller != "pi" or args.law is not None or args.law_file is not None:
+        raise ValueError("simulate --case: without a UPFC (--upfc BRANCH) a case has no "
+                         "damping controller; leave --controller and --law out")
     scenario = load_case_scenario(args.scenario, case)
     plant = GridPlant.from_case(case)
     duration = args.duration or scenario.duration_s

@@ -6,8 +6,17 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from emulator.case import KUNDUR_UPFC
 from emulator.scenarios import TABLE_I
-from tools.cli.arguments import json_object, positive_float, positive_int, writable_dir
+from tools.cli.arguments import (
+    add_upfc_arguments,
+    case_upfc,
+    json_object,
+    positive_float,
+    positive_int,
+    refuse_upfc_flags,
+    writable_dir,
+)
 
 if TYPE_CHECKING:
     from tools.studies.engine import EngineSpec
@@ -144,7 +153,15 @@ def _run_tune_pi(args: argparse.Namespace) -> int:
 
 
 def _add_tune_pod(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--condition", default="II", help="I, II, III or IV (II)")
+    parser.add_argument("--condition", default="II", help="I, II, III or IV (II; the Kundur "
+                        "plant's)")
+    parser.add_argument("--case", metavar="CASE",
+                        help="tune on a case instead (with --upfc BRANCH, or the case file's "
+                             "upfc_branch): a shipped case or a case file")
+    add_upfc_arguments(parser)
+    parser.add_argument("--mode", default="least-damped", metavar="least-damped|HZ",
+                        help="with --case: the mode to damp, the least damped inter-area mode "
+                             "(below 1 Hz) or the electromechanical mode nearest HZ")
     parser.add_argument("--target", type=positive_float, default=0.15,
                         help="inter-area damping ratio to reach by the eigenvalues (0.15)")
     parser.add_argument("--washout", type=positive_float, default=10.0,
@@ -159,7 +176,16 @@ def _run_tune_pod(args: argparse.Namespace) -> int:
     from tools.studies.tune_pod import tune_pod
 
     out = writable_dir(args.out)
-    result = tune_pod(args.condition, args.target, t_w=args.washout)
+    if args.case is not None and args.case != KUNDUR_UPFC:
+        from emulator.case import load_case
+        from tools.studies.tune_pod import tune_pod_on_case
+
+        upfc = case_upfc(args, load_case(args.case))
+        result = tune_pod_on_case(args.case, upfc, args.signal, args.mode, args.target,
+                                  t_w=args.washout)
+    else:
+        refuse_upfc_flags(args)
+        result = tune_pod(args.condition, args.target, t_w=args.washout)
     fields = dataclasses.asdict(result)
     path = save_params(result.params, out / "pod.json", made_by="upfc-hil study tune-pod",
                        **{k: v for k, v in fields.items() if k != "params"})

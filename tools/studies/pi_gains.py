@@ -23,7 +23,8 @@ from bridge.wire import WITHOUT_ADDON
 from emulator import dynamics as dyn
 from emulator.modes import electromechanical_modes, jacobian
 from emulator.scenarios import CONDITIONS
-from emulator.two_area import SOFT_GAINS, TABLE_IV_GAINS, TwoAreaPlant, UpfcModel
+from emulator.two_area import TwoAreaPlant
+from emulator.upfc import SOFT_GAINS, TABLE_IV_GAINS, UpfcModel
 from tools.studies.engine import EMBEDDED, Engine, EngineSpec
 from tools.studies.table2 import PAPER_TABLE_II
 
