@@ -55,13 +55,15 @@ def load_case_scenario(name_or_path: str | None, case: Case) -> Scenario:
 
 class CasePlant:
     """A case's machines (and a UPFC, if it has one) stepping at ``dt`` under a scenario's
-    events, the controller's input the declared ``signal``."""
+    events, the controller's input the declared ``signal``; ``observe``: buses whose
+    voltages it solves for besides (a PMU's stations)."""
 
     def __init__(self, case: Case, dt: float = 1e-3, scenario: Scenario | None = None,
-                 upfc: str = "", signal: str | None = None, controls_on: bool = True) -> None:
+                 upfc: str = "", signal: str | None = None, controls_on: bool = True,
+                 observe: Sequence[int | str] = ()) -> None:
         declared = parse_signal(signal or (f"p:{upfc}" if upfc else COI_SIGNAL), case)
         self.grid = GridPlant.from_case(case, upfc, controls_on=controls_on,
-                                        observe=declared.buses)
+                                        observe=(*declared.buses, *observe))
         self.signal: Signal = declared
         n = len(self.grid.units)
         extra = (signal is not None or bool(upfc)) + (len(UPFC_OUTPUTS) if upfc else 0)
@@ -141,6 +143,12 @@ class CasePlant:
             alg, voltages, _ = self.grid.outputs(self.x, self._z, self.u)
             self._now = (key, alg, voltages)
         return self._now[1], self._now[2]
+
+    def port_voltages(self) -> np.ndarray:
+        """The complex voltages (pu) of the plant's ports at the present state and input:
+        ``grid.port(bus)`` indexes them (the machines' buses, the UPFC's bus and series
+        node, the signal's and the ``observe`` buses)."""
+        return self._present()[1]
 
     def _angles(self) -> np.ndarray:
         return np.angle(self._present()[1][self._ports]) if self.signal.kind == "f" \
