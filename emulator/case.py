@@ -8,7 +8,8 @@ names the element and field of anything wrong, so a bad file fails before any ru
 ``Case.network()`` turns it into the admittance model the power flow solves.
 """
 
-from dataclasses import asdict, dataclass, fields
+import math
+from dataclasses import asdict, dataclass, fields, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -360,6 +361,19 @@ def read_case(path: Path) -> Case:
     return case_from_dict(read_document(Path(path), "case file", CaseError, "toml"),
                           str(path))
 
+
+
+def scaled_case(case: Case, factor: float) -> Case:
+    """``case`` at another operating point: every load's and generator's scheduled power
+    times ``factor`` (the slack's set by the power flow)."""
+    if not (factor > 0 and math.isfinite(factor)):
+        raise ValueError(f"operating point scale must be positive, got {factor}")
+    if factor == 1.0:
+        return case
+    return replace(
+        case, loads=tuple(replace(ld, p_mw=ld.p_mw * factor, q_mvar=ld.q_mvar * factor)
+                          for ld in case.loads),
+        generators=tuple(replace(g, p_mw=g.p_mw * factor) for g in case.generators))
 
 
 def shipped_cases() -> list[str]:

@@ -144,7 +144,7 @@ class GridPlant:
 
     @classmethod
     def from_case(cls, case: Case, upfc: str = "", model: UpfcModel | None = None,
-                  controls_on: bool = True, observe: Iterable[int] = ()) -> "GridPlant":
+                  controls_on: bool = True, observe: Iterable[int | str] = ()) -> "GridPlant":
         """The case as a plant; ``upfc``: a branch to put the UPFC on (its series converter
         at the from end) with ``model``'s constants and gains (default: ``UpfcModel``'s, the
         series loops' gains scaled to the branch's flow, ``emulator.upfc.scaled_to_branch``),
@@ -440,7 +440,7 @@ def _upfc_operating_point(case: Case, branch: str, model: UpfcModel | None
 
 
 def _build(case: Case, upfc_branch: str = "", model: UpfcModel | None = None,
-           controls_on: bool = True, observe: tuple[int, ...] = ()) -> GridPlant:
+           controls_on: bool = True, observe: tuple[int | str, ...] = ()) -> GridPlant:
     if upfc_branch:
         pf, model, upfc_bus, node, s_line, p_se = _upfc_operating_point(case, upfc_branch,
                                                                         model)
@@ -529,8 +529,8 @@ def _build(case: Case, upfc_branch: str = "", model: UpfcModel | None = None,
         states.append(x_upfc)
         names += [f"UPFC.{upfc_branch}.{s}" for s in UPFC_STATE_NAMES]
         ports += [b for b in (upfc_bus, node) if b not in ports]
-    for bus in observe:
-        number = case.bus(bus).number
+    for ref in observe:
+        number = case.bus(ref).number
         if number not in ports:
             ports.append(number)
     upfc_ports = np.array([ports.index(upfc_bus), ports.index(node)] if upfc_branch

@@ -59,16 +59,18 @@ def pick_mode(modes: list, choice: str = LEAST_DAMPED):
 
 @cache
 def linearise_case(case: str, upfc: str, signal: str | None = None,
-                   mode: str = LEAST_DAMPED) -> dict:
-    """As ``linearise`` for a case with a UPFC on branch ``upfc``: A, B (its add-on input
-    delta m_se), C and D of the declared ``signal`` (``emulator.signals``; a frequency as its
-    angle's rate, C A / omega_0 and C B / omega_0), and the mode ``pick_mode`` picks."""
-    from emulator.case import load_case
+                   mode: str = LEAST_DAMPED, load_scale: float = 1.0) -> dict:
+    """As ``linearise`` for a case with a UPFC on branch ``upfc`` (at the operating point
+    ``emulator.case.scaled_case`` makes of ``load_scale``): A, B (its add-on input delta
+    m_se), C and D of the declared ``signal`` (``emulator.signals``; a frequency as its
+    angle's rate, C A / omega_0 and C B / omega_0), the modes and the one ``pick_mode``
+    picks."""
+    from emulator.case import load_case, scaled_case
     from emulator.case_plant import CasePlant
 
     if not upfc:
         raise ValueError(f"case {case}: a damping law needs a device to act on (--upfc BRANCH)")
-    plant = CasePlant(load_case(case), upfc=upfc, signal=signal)
+    plant = CasePlant(scaled_case(load_case(case), load_scale), upfc=upfc, signal=signal)
     grid = plant.grid
     x0 = grid.x0.copy()
     A = grid.state_matrix()
@@ -95,34 +97,65 @@ def residue(lin: dict) -> complex:
 
 def discrete_plant(lin: dict, ts: float) -> tuple[np.ndarray, np.ndarray]:
     """The plant under a zero-order hold at ``ts``: x[k+1] = Ad x[k] + Bd u[k]."""
+    return _held(lin, ts)
+
+
+def _held(lin: dict, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """(e^{A t}, the integral of e^{A s} B over [0, t]): one input held for t."""
     from scipy.linalg import expm
 
     n = lin["A"].shape[0]
     M = np.zeros((n + 1, n + 1))
     M[:n, :n] = lin["A"]
     M[:n, n] = lin["B"]
-    E = expm(M * ts)
+    E = expm(M * t)
     return E[:n, :n], E[:n, n]
 
 
-def closed_loop(lin: dict, discrete: tuple[np.ndarray, np.ndarray],
+def delayed_plant(lin: dict, ts: float, delay_s: float) -> tuple:
+    """The plant at ``ts`` with each control arriving ``delay_s`` = m Ts + f after its sample
+    (as the emulator's ``--delay`` holds it): over a sample the input is u[k-m-1] for f,
+    then u[k-m]; (Ad, Gamma of u[k-m], Gamma of u[k-m-1], m)."""
+    if delay_s < 0:
+        raise ValueError(f"a delay is not negative, got {delay_s}")
+    m = int(delay_s // ts + 1e-9)
+    f = delay_s - m * ts
+    if f < 1e-12:
+        Ad, Bd = discrete_plant(lin, ts)
+        return Ad, Bd, np.zeros_like(Bd), m
+    rest, g_rest = _held(lin, ts - f)
+    first, g_first = _held(lin, f)
+    return rest @ first, g_rest, rest @ g_first, m
+
+
+def closed_loop(lin: dict, discrete: tuple,
                 law: tuple[np.ndarray, np.ndarray, np.ndarray, float]) -> np.ndarray:
     """Eigenvalues (z) of plant + a law in state-space form at Ts (z[k+1] = Ap z + Bp y,
-    u = Cp z + Dp y): y[k] = C x[k] + D u[k-1] (the measurement before the new control, as
-    the drivers take it), u[k] = law(y[k]) at once."""
-    Ad, Bd = discrete
+    u = Cp z + Dp y): y[k] = C x[k] + D times the input applied at the sample (the
+    measurement before the new control, as the drivers take it), u[k] = law(y[k]) at once.
+    ``discrete``: ``discrete_plant``'s, or ``delayed_plant``'s for a control delay."""
+    Ad, g_now, g_before, m = (*discrete, np.zeros_like(discrete[1]), 0) \
+        if len(discrete) == 2 else discrete
     Ap, Bp, Cp, Dp = law
     C, D = lin["C"], lin["D"]
-    n, m = Ad.shape[0], Ap.shape[0]
-    # state [x, u_prev, z]; u = Cp z + Dp (C x + D u_prev)
-    u_row = np.concatenate([Dp * C, [Dp * D], Cp])
-    y_row = np.concatenate([C, [D], np.zeros(m)])
-    M = np.zeros((n + 1 + m, n + 1 + m))
+    n, p = Ad.shape[0], Ap.shape[0]
+    # state [x, u[k-1] .. u[k-1-m], z]; u = Cp z + Dp (C x + D u[k-1-m])
+    size = n + m + 1 + p
+    held = n + m  # u[k-1-m], the input applied at the sample
+    u_row = np.concatenate([Dp * C, np.zeros(m), [Dp * D], Cp])
+    y_row = np.concatenate([C, np.zeros(m), [D], np.zeros(p)])
+    before = np.zeros(size)
+    before[held] = 1.0
+    now = u_row if m == 0 else np.eye(size)[n + m - 1]
+    M = np.zeros((size, size))
     M[:n, :n] = Ad
-    M[:n] += np.outer(Bd, u_row)
+    M[:n] += np.outer(g_now, now)
+    M[:n] += np.outer(g_before, before)
     M[n] = u_row
-    M[n + 1:, n + 1:] = Ap
-    M[n + 1:] += np.outer(Bp, y_row)
+    for i in range(1, m + 1):
+        M[n + i, n + i - 1] = 1.0
+    M[n + m + 1:, n + m + 1:] = Ap
+    M[n + m + 1:] += np.outer(Bp, y_row)
     return np.linalg.eigvals(M)
 
 

@@ -198,6 +198,16 @@ def _run_tune_pod(args: argparse.Namespace) -> int:
 
 def _add_delay(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default="I-A")
+    parser.add_argument("--case", metavar="CASE",
+                        help="the wide-area loop on a case instead (with --upfc, --signal and "
+                             "--pod): its delay margin by the eigenvalues, checked by batch "
+                             "runs at --check delays")
+    add_upfc_arguments(parser)
+    parser.add_argument("--pod", type=Path, metavar="FILE",
+                        help="with --case: the POD's parameters (study tune-pod --case's "
+                             "pod.json)")
+    parser.add_argument("--check", type=float, nargs="*", default=[0.05, 0.15], metavar="S",
+                        help="with --case: delays checked by batch runs (0.05 0.15)")
     parser.add_argument("--path", choices=("control", "measurement"), default="control",
                         help="which path the delay is added to (control)")
     parser.add_argument("--max", type=float, default=0.3, help="largest added delay, s (0.3)")
@@ -216,11 +226,60 @@ def _run_delay(args: argparse.Namespace) -> int:
 
     out = writable_dir(args.out)
     delays = np.arange(0.0, args.max + 1e-9, args.step)
+    if args.case is not None and args.case != KUNDUR_UPFC:
+        from emulator.case import load_case
+        from tools.studies.grid_benchmark import case_delay_margin
+
+        if args.pod is None:
+            raise ValueError("study delay --case: give --pod FILE (study tune-pod --case)")
+        margin = case_delay_margin(out, args.case, case_upfc(args, load_case(args.case)),
+                                   args.signal, args.pod, list(delays), args.check,
+                                   engine_of(args))
+        print((out / "delay-margin.md").read_text())
+        print(f"wrote {out / 'delay-margin.md'}, delay-margin.json")
+        return 0 if margin.margin_s is not None else 1
+    refuse_upfc_flags(args)
     result = delay_margin(out, args.scenario, delays, args.duration, path=args.path,
                           engine=engine_of(args))
     print((out / "delay-margin.md").read_text())
     print(f"wrote {out / 'delay-margin.md'}, delay-margin.json, delay-margin.png")
     return 0 if result.margin_s is not None else 1
+
+
+def _add_grid_benchmark(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--case", default="ieee68", help="a shipped case or a case file "
+                        "(ieee68)")
+    add_upfc_arguments(parser)
+    parser.add_argument("--pod", type=Path, metavar="FILE",
+                        help="the POD's parameters (default: tuned here at the nominal point)")
+    parser.add_argument("--scales", type=positive_float, nargs="+", default=[0.9, 1.0, 1.1],
+                        help="operating points: load and generation scales (0.9 1.0 1.1)")
+    parser.add_argument("--settings", nargs="+", default=["none", "pi", "pi+pod", "pi+st"],
+                        help="none pi pi+pod pi+st")
+    add_engine_arguments(parser)
+    parser.add_argument("--out", type=Path, default=Path("runs/grid-benchmark"))
+    parser.add_argument("--quiet", action="store_true")
+
+
+def _run_grid_benchmark(args: argparse.Namespace) -> int:
+    from emulator.case import load_case
+    from tools.studies.grid_benchmark import IEEE68_DISTURBANCES, grid_benchmark
+
+    case = load_case(args.case)
+    upfc = case_upfc(args, case)
+    if not upfc:
+        raise ValueError(f"study grid-benchmark: case {case.name} has no UPFC; give --upfc "
+                         "BRANCH")
+    if case.name != "ieee68":
+        raise ValueError("study grid-benchmark: its disturbances are the 68-bus system's "
+                         f"({', '.join(IEEE68_DISTURBANCES)}); other cases are not "
+                         "tabulated yet")
+    out = writable_dir(args.out)
+    grid_benchmark(out, args.case, upfc, args.signal, args.pod, scales=args.scales,
+                   settings=args.settings, engine=engine_of(args))
+    print((out / "benchmark.md").read_text())
+    print(f"wrote {out / 'benchmark.md'}, benchmark.json")
+    return 0
 
 
 def _add_commission(parser: argparse.ArgumentParser) -> None:
@@ -356,6 +415,9 @@ STUDIES = (
     ("commission", "commission an add-on at one condition: the self-tuning one commissions "
      "itself (its probe, ambient on); the fixed one is probed open loop and fitted offline",
      _add_commission, _run_commission),
+    ("grid-benchmark", "damping control on a case's UPFC (ieee68): none, pi, pi+pod and "
+     "pi+st over disturbances and operating points on Dask, eigenvalues and ringdowns",
+     _add_grid_benchmark, _run_grid_benchmark),
     ("sweep", "operating-condition sweeps (grid or Latin hypercube) on Dask: one table, "
      "heat maps, resumable", _add_sweep, _run_sweep),
     ("adaptive", "the self-tuning add-on over the P78 x tie grid, disturbances A, E, G after "

@@ -4,20 +4,19 @@ run closes), its declared signal's ringdown read by the matrix pencil, and the b
 table over disturbances and operating points on Dask (``tools.studies.engine``).
 
 An operating point is the case with every load and every generator's scheduled power
-scaled by one factor (``scaled_case``): the slack takes the difference, the UPFC's branch
-carries more or less.
+scaled by one factor (``emulator.case.scaled_case``): the slack takes the difference, the
+UPFC's branch carries more or less.
 """
 
-import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from bridge.delay import DelayOptions
 from bridge.settings import parse_setting
 from controller.laws import guarded
-from emulator.case import Case, load_case
+from emulator.case import load_case, scaled_case
 from emulator.case_plant import CasePlant
 from emulator.scenarios import parse_case_scenario
 from tools.analysis.ringdown import RingdownError, analyse, dominant_mode
@@ -77,19 +76,6 @@ class CaseLoopResult:
         return self.data[:, -2]
 
 
-def scaled_case(case: Case, factor: float) -> Case:
-    """``case`` at another operating point: every load's and generator's scheduled power
-    times ``factor`` (the slack's set by the power flow)."""
-    if not (factor > 0 and math.isfinite(factor)):
-        raise ValueError(f"operating point scale must be positive, got {factor}")
-    if factor == 1.0:
-        return case
-    return replace(
-        case, loads=tuple(replace(ld, p_mw=ld.p_mw * factor, q_mvar=ld.q_mvar * factor)
-                          for ld in case.loads),
-        generators=tuple(replace(g, p_mw=g.p_mw * factor) for g in case.generators))
-
-
 def case_plant(spec: CaseLoop) -> CasePlant:
     case = scaled_case(load_case(spec.case), spec.load_scale)
     return CasePlant(case, spec.dt, parse_case_scenario(spec.scenario, case), upfc=spec.upfc,
@@ -99,9 +85,10 @@ def case_plant(spec: CaseLoop) -> CasePlant:
 def run_case_loop(spec: CaseLoop, plant: CasePlant | None = None) -> CaseLoopResult:
     """The closed loop of ``spec`` (``plant``: already built for it, with its UPFC)."""
     parsed = parse_setting(spec.setting, warm=False)
-    if parsed.plant not in ("none", "pi") and parsed.law is None:
-        raise ValueError(f"setting {spec.setting!r} on a case: none, pi or pi+LAW (the "
-                         "self-tuning add-on's commissioning is the Kundur plant's)")
+    law_name = "st" if spec.setting == "pi+st" else parsed.law
+    if parsed.plant not in ("none", "pi") and law_name is None:
+        raise ValueError(f"setting {spec.setting!r} on a case: none, pi, pi+st (the "
+                         "self-tuning add-on from no model) or pi+LAW")
     plant = case_plant(spec) if plant is None else plant
     if not plant.grid.has_upfc:
         raise ValueError(f"case {spec.case}: a damping loop needs its UPFC (--upfc BRANCH)")
@@ -109,7 +96,7 @@ def run_case_loop(spec: CaseLoop, plant: CasePlant | None = None) -> CaseLoopRes
     params = dict(spec.law_params)
     if spec.pod_file is not None:
         params["file"] = spec.pod_file
-    law = None if parsed.law is None else guarded(parsed.law, params)
+    law = None if law_name is None else guarded(law_name, params)
     n = round(spec.duration_s / spec.dt)
     names = plant.measurement_names
     out = np.zeros((n, len(names)))
@@ -128,8 +115,9 @@ def run_case_loop(spec: CaseLoop, plant: CasePlant | None = None) -> CaseLoopRes
 
 def ringdown(t: np.ndarray, y: np.ndarray, plant: CasePlant) -> dict:
     """The dominant inter-area mode of y after the disturbances (``RINGDOWN_AFTER_S``)."""
-    ends = [e.end_s for e in plant.events if math.isfinite(e.end_s)]
-    start = max(ends, default=0.0) + RINGDOWN_AFTER_S
+    # an event that lasts past the run (a line out for good) counts from its start
+    edges = [e.end_s if e.end_s < t[-1] else e.start_s for e in plant.events]
+    start = max(edges, default=0.0) + RINGDOWN_AFTER_S
     try:
         mode = dominant_mode(analyse(t, y, start=start), *INTER_AREA_BAND_HZ)
     except RingdownError as exc:
