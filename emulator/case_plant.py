@@ -14,6 +14,7 @@ deviation of the centre of inertia, every machine's speed (pu), then the declare
 with a UPFC, its line's power, m_se and v_dc.
 """
 
+import cmath
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -23,7 +24,7 @@ from bridge.documents import read_document
 from bridge.wire import MAX_VALUES
 from emulator import dynamics as dyn
 from emulator.case import Case
-from emulator.grid import GridPlant, rk4_step
+from emulator.grid import GridPlant, evaluate, rk4_step
 from emulator.models import machine
 from emulator.plant import measurement_columns, run_measured
 from emulator.scenarios import Scenario, ScenarioError, parse_case_scenario
@@ -79,6 +80,10 @@ class CasePlant:
         self.time = 0.0
         self.x = self.grid.x0.copy()
         self._work, self._cwork, self._alg = self.grid.workspace()
+        self._scratch = self.grid.workspace()
+        """The present outputs' own work arrays (``_present``), apart from RK4's."""
+        self._dx = np.zeros_like(self.x)
+        self._voltages = np.zeros(self.grid.port_rows.size, dtype=complex)
         self._tables = self.grid.tables
         self._omega_rows = self.grid.omega_rows
         inertia = self.grid.machine_params[:, machine.M]
@@ -109,8 +114,8 @@ class CasePlant:
         self._next = 0
         self._z = self.grid.z_matrix()
         self._open: tuple[str, ...] = ()
-        self._previous: np.ndarray | None = None
-        self._now: tuple[tuple[int, float], np.ndarray, np.ndarray] | None = None
+        self._previous: list[float] | None = None
+        self._now: tuple[int, float] | None = None
         self._switch()
 
     def _switch(self) -> None:
@@ -139,10 +144,14 @@ class CasePlant:
         """The outputs and the ports' voltages at the present state and input (computed
         once per step and input)."""
         key = (self._k, self.u)
-        if self._now is None or self._now[0] != key:
-            alg, voltages, _ = self.grid.outputs(self.x, self._z, self.u)
-            self._now = (key, alg, voltages)
-        return self._now[1], self._now[2]
+        work, cwork, alg = self._scratch
+        if self._now != key:
+            evaluate(self.x, self._dx, *self._tables, self._z, self.u, cwork, work[5:], alg)
+            n = self._voltages.size
+            self._voltages.real = work[5, :n]
+            self._voltages.imag = work[6, :n]
+            self._now = key
+        return alg, self._voltages
 
     def port_voltages(self) -> np.ndarray:
         """The complex voltages (pu) of the plant's ports at the present state and input:
@@ -150,9 +159,10 @@ class CasePlant:
         node, the signal's and the ``observe`` buses)."""
         return self._present()[1]
 
-    def _angles(self) -> np.ndarray:
-        return np.angle(self._present()[1][self._ports]) if self.signal.kind == "f" \
-            else np.zeros(0)
+    def _angles(self) -> list[float]:
+        voltages = self._present()[1]
+        return [cmath.phase(voltages[i]) for i in self._ports] if self.signal.kind == "f" \
+            else []
 
     def signal_at(self, x: np.ndarray, u: float = 0.0) -> float:
         """The declared signal at (x, u) on the intact network, for linearisation; for a
@@ -175,7 +185,7 @@ class CasePlant:
             v_from, v_to = voltages[self._ports]
             yff, yft = self._terminal
             return float((v_from * np.conj(yff * v_from + yft * v_to)).real)
-        angles = np.angle(voltages[self._ports])
+        angles = [cmath.phase(voltages[i]) for i in self._ports]
         if s.kind == "angle" or not rate:
             return wrapped(angles[0] - angles[1]) if len(angles) == 2 else float(angles[0])
         if self._previous is None:

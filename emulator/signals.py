@@ -12,9 +12,8 @@
 Buses are named by number or name, branches by name, as the case file has them.
 """
 
+import math
 from dataclasses import dataclass
-
-import numpy as np
 
 from emulator.case import Case
 
@@ -70,5 +69,5 @@ def parse_signal(text: str, case: Case) -> Signal:
 
 
 def wrapped(angle: float) -> float:
-    """An angle in (-pi, pi]."""
-    return float(np.angle(np.exp(1j * angle)))
+    """An angle in [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
