@@ -63,7 +63,8 @@ class CasePlant:
                  observe: Sequence[int | str] = ()) -> None:
         declared = parse_signal(signal or (f"p:{upfc}" if upfc else COI_SIGNAL), case)
         self.grid = GridPlant.from_case(case, upfc, controls_on=controls_on,
-                                        observe=(*declared.buses, *observe))
+                                        observe=(*declared.buses,
+                                                 *(case.bus(b).number for b in observe)))
         self.signal: Signal = declared
         n = len(self.grid.units)
         extra = (signal is not None or bool(upfc)) + (len(UPFC_OUTPUTS) if upfc else 0)
@@ -149,6 +150,12 @@ class CasePlant:
         ``grid.port(bus)`` indexes them (the machines' buses, the UPFC's bus and series
         node, the signal's and the ``observe`` buses)."""
         return self._present()[1]
+
+    def line_power(self) -> complex:
+        """The UPFC line's complex power (pu) at its series node at the present state and
+        input (a PMU's current there is conj(S / V))."""
+        alg = self._present()[0]
+        return complex(alg[dyn.A_PLINE], alg[dyn.A_QLINE])
 
     def _angles(self) -> np.ndarray:
         return np.angle(self._present()[1][self._ports]) if self.signal.kind == "f" \

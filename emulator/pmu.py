@@ -10,8 +10,9 @@ encodes the frames and serves every client over non-blocking sockets.
 A client that vanishes, sends a malformed or foreign command, or reads too slowly is counted
 by reason and dropped or ignored; nothing stops the plant.
 
-The stream: one IDCODE (``--pmu-idcode``), two PMU blocks, each with the frequency of its
-station's bus (a block has one FREQ/DFREQ):
+The stream: one IDCODE (``--pmu-idcode``), its PMU blocks IDCODE + 1, + 2, ..., each with
+the frequency of its station's bus (a block has one FREQ/DFREQ). The Kundur plant's
+(``channels``) has two:
 
 - ``AREA1 BUS7`` (IDCODE + 1): voltages V1, V2, V7, V8 and VUPFC (the series converter's
   line-side node), the current IUPFC of tie circuit 7-8 a leaving that node; FREQ/ROCOF of
@@ -19,10 +20,18 @@ station's bus (a block has one FREQ/DFREQ):
   UADD (the add-on input the limit let through, pu);
 - ``AREA2 BUS9`` (IDCODE + 2): voltages V3, V4, V9; FREQ/ROCOF of bus 9.
 
+A case's (``case_channels``) has one station ``BUSn`` per bus of the declared signal (the
+case's bus numbers, a bus once) and, with a UPFC, at the UPFC's bus (after them, or the
+same station): its voltage Vn, and at the UPFC's station VUPFC, IUPFC (the UPFC line's
+current leaving the series node, conj(S / V) of the line's power S there) and analogs P (the
+UPFC line's MW at the series node), MSE and UADD.
+
 Phasors are the network solution's positive-sequence phasors, polar, RMS line-to-neutral
-volts and amps (buses 1-4 on 20 kV, the rest on 230 kV, 100 MVA); angles in the frame
-rotating at 60 Hz. Frequency is 60 Hz plus the bus angle's change over the last 20 ms sample
-over 2 pi (WINDOW 20 ms, GRP_DLY 10 ms in CFG-3), ROCOF its change per second.
+volts and amps (the Kundur plant's buses 1-4 on 20 kV, the rest on 230 kV; a case's on each
+bus's base_kv, VUPFC and IUPFC on the UPFC bus's; on the system base); angles in the frame
+rotating at the nominal frequency. Frequency is the nominal (60 Hz) plus the bus angle's
+change over the last 20 ms sample over 2 pi (WINDOW 20 ms, GRP_DLY 10 ms in CFG-3), ROCOF its
+change per second.
 
 Time: SOC/FRACSEC = the epoch (``--pmu-epoch``, by default the UTC instant the paced loop
 starts) + plant time, TIME_BASE 1 000 000. The time source is the simulation, not a UTC
@@ -48,7 +57,10 @@ import selectors
 import socket
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from functools import partial
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -85,6 +97,9 @@ from bridge.endpoints import family, format_endpoint, parse_endpoint
 from bridge.wire import SAMPLE_TIME_S
 from emulator.network import S_BASE_MVA, SERIES_NODE
 
+if TYPE_CHECKING:
+    from emulator.case_plant import CasePlant
+
 RATES = (10, 25, 50)
 DEFAULT_PORT = 4712
 """The port IEEE C37.118 streams are registered on."""
@@ -102,7 +117,6 @@ MAX_COMMAND = 1024
 COMMAND_BUFFER_BYTES = 64 << 10
 """At the end, how long the thread may take to send what is queued."""
 LAG_COUNTED_S = 0.01
-NOMINAL_HZ = 60.0
 
 STATIONS = (
     # station, its frequency bus, its voltage buses (and the UPFC node and circuit on AREA1)
@@ -110,62 +124,47 @@ STATIONS = (
     ("AREA2 BUS9", 9, (3, 4, 9)),
 )
 ANALOGS = ("P78", "MSE", "UADD")
+CASE_ANALOGS = ("P", "MSE", "UADD")
+"""A case's UPFC station's analogs: its line's MW at the series node, m_se, the add-on input."""
 _KV = {1: 20.0, 2: 20.0, 3: 20.0, 4: 20.0}
 _KV_TRANSMISSION = 230.0
+NOMINALS_HZ = (50.0, 60.0)
+"""The nominal frequencies CFG-2's FNOM can say."""
 REJECT_REASONS = ("sync", "size", "type", "crc", "unknown_idcode", "not_command",
                   "unknown_command")
 
 
+def _rms(kv: float) -> float:
+    """RMS line-to-neutral volts of 1 pu on ``kv`` (line-to-line)."""
+    return kv * 1e3 / math.sqrt(3.0)
+
+
 def _volts(bus: int) -> float:
-    """RMS line-to-neutral volts of 1 pu at ``bus``."""
-    return _KV.get(bus, _KV_TRANSMISSION) * 1e3 / math.sqrt(3.0)
+    """RMS line-to-neutral volts of 1 pu at the Kundur plant's ``bus``."""
+    return _rms(_KV.get(bus, _KV_TRANSMISSION))
 
 
-_AMPS = S_BASE_MVA * 1e6 / (math.sqrt(3.0) * _KV_TRANSMISSION * 1e3)
-"""RMS amps of 1 pu of current on 100 MVA / 230 kV."""
+def _amps(s_base_mva: float, kv: float) -> float:
+    """RMS amps of 1 pu of current on ``s_base_mva`` at ``kv``."""
+    return s_base_mva * 1e6 / (math.sqrt(3.0) * kv * 1e3)
 
 
-@dataclass(frozen=True)
-class Channels:
-    """Where each block's values come from in the plant's bus vector, and their scales."""
-
-    rows: tuple[tuple[int, ...], ...]
-    """Per block, the plant's bus-vector rows of its voltage phasors."""
-    scales: tuple[tuple[float, ...], ...]
-    """Per block, volts (or amps) of 1 pu for each phasor."""
-    freq_rows: tuple[int, ...]
-    config: Config
+def _voltage(name: str, volts: float) -> Phasor:
+    return Phasor(name, PHASOR_VOLTAGE, round(volts * 10))
 
 
-def channels(network, idcode: int, rate: int, has_upfc: bool) -> Channels:
-    """The stream's configuration for a two-area network (``emulator.network.Network``)."""
+def _current(name: str, amps: float) -> Phasor:
+    return Phasor(name, PHASOR_CURRENT, round(amps * 10))
+
+
+def _check(idcode: int, rate: int, blocks: int) -> None:
+    """The rate and IDCODE a stream of ``blocks`` PMU blocks can have (ValueError)."""
     if rate not in RATES:
         raise ValueError(f"PMU rate must be one of {RATES} frames/s, got {rate}")
-    if not 1 <= idcode <= 65533:
-        raise ValueError(f"PMU IDCODE must be 1..65533 (its blocks take the next two), "
+    last = 65535 - blocks
+    if not 1 <= idcode <= last:
+        raise ValueError(f"PMU IDCODE must be 1..{last} (its blocks take the next {blocks}), "
                          f"got {idcode}")
-    rows, scales, blocks, freq_rows = [], [], [], []
-    for i, (station, freq_bus, buses) in enumerate(STATIONS):
-        r = [network.index(b) for b in buses]
-        s = [_volts(b) for b in buses]
-        phasors = [Phasor(f"V{b}", PHASOR_VOLTAGE, round(_volts(b) * 10)) for b in buses]
-        analogs: tuple[str, ...] = ()
-        if i == 0:
-            if has_upfc:
-                r.append(network.index(SERIES_NODE))
-                s.append(_volts(SERIES_NODE))
-                phasors.append(Phasor("VUPFC", PHASOR_VOLTAGE, round(_volts(SERIES_NODE) * 10)))
-            phasors.append(Phasor("IUPFC" if has_upfc else "I78A", PHASOR_CURRENT,
-                                  round(_AMPS * 10)))
-            s.append(_AMPS)
-            analogs = ANALOGS
-        rows.append(tuple(r))
-        scales.append(tuple(s))
-        freq_rows.append(network.index(freq_bus))
-        blocks.append(Block(station, idcode + 1 + i, tuple(phasors), analogs,
-                            analog_units=(0,) * len(analogs)))
-    return Channels(tuple(rows), tuple(scales), tuple(freq_rows),
-                    Config(idcode, tuple(blocks), rate))
 
 
 @dataclass(slots=True)
@@ -176,11 +175,14 @@ class Sample:
     lag_s: float
     """Wall-clock seconds since the loop began less plant time (NaN: not in real time)."""
     v: np.ndarray
-    """The plant's complex bus voltages (a copy)."""
-    tie: np.ndarray
-    """The tie record in force (``TwoAreaPlant.tie_in_force``): the UPFC circuit's current
-    is worked out on the server's thread."""
-    p78_pu: float
+    """The plant's complex voltages (a copy): the Kundur plant's bus vector, a case's
+    ports (``CasePlant.port_voltages``)."""
+    line: Any
+    """What ``Channels.current`` works the UPFC line's current out of, on the server's
+    thread: the tie record in force (``TwoAreaPlant.tie_in_force``), or a case's UPFC line's
+    complex power at its series node (pu)."""
+    p_pu: float
+    """The power analog's (P78, or a case's UPFC line's P), pu."""
     m_se: float
     u_applied: float
 
@@ -191,6 +193,111 @@ def circuit_current(v: np.ndarray, tie) -> complex:
     measures (the pi section's series and half its charging)."""
     v_out = v[tie["series_out"]]
     return complex(tie["y_a"] * (v_out - v[tie["bus8"]]) + 0.5j * tie["b_a"] * v_out)
+
+
+def _tie_current(s: Sample) -> complex:
+    """The Kundur plant's UPFC circuit current of a sample."""
+    return circuit_current(s.v, s.line[0])
+
+
+def _power_current(node: int, s: Sample) -> complex:
+    """A case's UPFC line current leaving the series node (port ``node``): conj(S / V)."""
+    return complex((s.line / s.v[node]).conjugate())
+
+
+@dataclass(frozen=True)
+class Channels:
+    """Where each block's values come from in the plant's voltages, and their scales."""
+
+    rows: tuple[tuple[int, ...], ...]
+    """Per block, the rows of its voltage phasors in ``Sample.v``."""
+    scales: tuple[tuple[float, ...], ...]
+    """Per block, volts (or amps) of 1 pu for each phasor."""
+    freq_rows: tuple[int, ...]
+    config: Config
+    current: Callable[[Sample], complex]
+    """The UPFC line's current (pu) of a sample."""
+    line_block: int | None = 0
+    """The block that carries that current (its last phasor) and the analogs (None: no
+    block does)."""
+    s_base_mva: float = S_BASE_MVA
+
+
+def channels(network, idcode: int, rate: int, has_upfc: bool) -> Channels:
+    """The stream's configuration for a two-area network (``emulator.network.Network``)."""
+    _check(idcode, rate, len(STATIONS))
+    rows, scales, blocks, freq_rows = [], [], [], []
+    for i, (station, freq_bus, buses) in enumerate(STATIONS):
+        r = [network.index(b) for b in buses]
+        s = [_volts(b) for b in buses]
+        phasors = [_voltage(f"V{b}", _volts(b)) for b in buses]
+        analogs: tuple[str, ...] = ()
+        if i == 0:
+            if has_upfc:
+                r.append(network.index(SERIES_NODE))
+                s.append(_volts(SERIES_NODE))
+                phasors.append(_voltage("VUPFC", _volts(SERIES_NODE)))
+            amps = _amps(S_BASE_MVA, _KV_TRANSMISSION)
+            phasors.append(_current("IUPFC" if has_upfc else "I78A", amps))
+            s.append(amps)
+            analogs = ANALOGS
+        rows.append(tuple(r))
+        scales.append(tuple(s))
+        freq_rows.append(network.index(freq_bus))
+        blocks.append(Block(station, idcode + 1 + i, tuple(phasors), analogs,
+                            analog_units=(0,) * len(analogs)))
+    return Channels(tuple(rows), tuple(scales), tuple(freq_rows),
+                    Config(idcode, tuple(blocks), rate), _tie_current)
+
+
+def station_buses(plant: "CasePlant") -> tuple[int, ...]:
+    """A case plant's stations' buses: its declared signal's, then its UPFC's (each once;
+    ValueError naming ``--signal`` when there is none)."""
+    grid = plant.grid
+    buses = tuple(dict.fromkeys((*plant.signal.buses,
+                                 *((grid.upfc_bus,) if grid.has_upfc else ()))))
+    if not buses:
+        raise ValueError(f"--pmu: on case {plant.case.name} the signal {plant.signal.text!r} "
+                         "reads no bus and there is no UPFC: a PMU has no bus to stand at. "
+                         "Declare a bus signal with --signal (angle:A-B, f:BUS, f:A-B, "
+                         "p:BRANCH) or put a UPFC on a branch (--upfc BRANCH)")
+    return buses
+
+
+def case_channels(plant: "CasePlant", idcode: int, rate: int) -> Channels:
+    """The stream's configuration for a case's plant (module docstring): station ``BUSn``
+    per bus of ``station_buses``, its voltage on the bus's base_kv, the UPFC's station with
+    VUPFC, IUPFC and the analogs."""
+    case, grid = plant.case, plant.grid
+    buses = station_buses(plant)
+    _check(idcode, rate, len(buses))
+    if case.frequency_hz not in NOMINALS_HZ:
+        raise ValueError(f"--pmu: case {case.name} runs at {case.frequency_hz:g} Hz; "
+                         f"C37.118's FNOM says {' or '.join(f'{f:g}' for f in NOMINALS_HZ)} Hz")
+    rows, scales, blocks = [], [], []
+    line_block = None
+    for i, bus in enumerate(buses):
+        kv = case.bus(bus).base_kv
+        if kv <= 0:
+            raise ValueError(f"--pmu: bus {bus} of case {case.name} has no base_kv: its "
+                             "voltage has no scale in volts")
+        r, s, phasors = [grid.port(bus)], [_rms(kv)], [_voltage(f"V{bus}", _rms(kv))]
+        analogs: tuple[str, ...] = ()
+        if grid.has_upfc and bus == grid.upfc_bus:
+            line_block = i
+            amps = _amps(case.s_base_mva, kv)
+            r.append(int(grid.upfc_ports[1]))
+            s += [_rms(kv), amps]
+            phasors += [_voltage("VUPFC", _rms(kv)), _current("IUPFC", amps)]
+            analogs = CASE_ANALOGS
+        rows.append(tuple(r))
+        scales.append(tuple(s))
+        blocks.append(Block(f"BUS{bus}", idcode + 1 + i, tuple(phasors), analogs,
+                            analog_units=(0,) * len(analogs), nominal_hz=case.frequency_hz))
+    return Channels(tuple(rows), tuple(scales), tuple(r[0] for r in rows),
+                    Config(idcode, tuple(blocks), rate),
+                    partial(_power_current, int(grid.upfc_ports[1]) if grid.has_upfc else 0),
+                    line_block, case.s_base_mva)
 
 
 def time_quality(lag_s: float) -> tuple[int, int]:
@@ -264,7 +371,7 @@ class PmuServer:
         self._clients: dict[int, _Client] = {}
         self._listener: socket.socket | None = None
         self._thread: threading.Thread | None = None
-        self._freq_state = [(math.nan, NOMINAL_HZ, -1) for _ in self.config.blocks]
+        self._freq_state = [(math.nan, b.nominal_hz, -1) for b in self.config.blocks]
         self.counts = PmuCounts()
 
     @property
@@ -477,24 +584,25 @@ class PmuServer:
             for row, scale in zip(rows, ch.scales[i], strict=False):
                 v = s.v[row]
                 out += (abs(v) * scale, math.atan2(v.imag, v.real))
-            if i == 0:
-                current = circuit_current(s.v, s.tie[0])
-                out += (abs(current) * ch.scales[0][-1], math.atan2(current.imag, current.real))
+            if i == ch.line_block:
+                current = ch.current(s)
+                out += (abs(current) * ch.scales[i][-1], math.atan2(current.imag, current.real))
             out += self._frequency(i, s)
-            if i == 0:
-                out += (s.p78_pu * S_BASE_MVA, s.m_se, s.u_applied)
+            if i == ch.line_block:
+                out += (s.p_pu * ch.s_base_mva, s.m_se, s.u_applied)
         return out
 
     def _frequency(self, i: int, s: Sample) -> tuple[float, float]:
         v = s.v[self.chans.freq_rows[i]]
         angle = math.atan2(v.imag, v.real)
+        nominal = self.config.blocks[i].nominal_hz
         last_angle, last_freq, last_us = self._freq_state[i]
         if last_us < 0 or s.plant_us <= last_us:
-            freq, rocof = NOMINAL_HZ, 0.0
+            freq, rocof = nominal, 0.0
         else:
             dt = (s.plant_us - last_us) / 1e6
             step = (angle - last_angle + math.pi) % (2 * math.pi) - math.pi
-            freq = NOMINAL_HZ + step / (2 * math.pi * dt)
+            freq = nominal + step / (2 * math.pi * dt)
             rocof = (freq - last_freq) / dt
         self._freq_state[i] = (angle, freq, s.plant_us)
         return freq, rocof
