@@ -2,9 +2,14 @@
 
 It connects over TCP (retrying until the PMU listens, up to the peer wait), asks for CFG-2,
 finds the chosen signal among the channels and turns the stream on; each data frame is then
-one sample. The add-on's input is the signal's change since the first data frame, scaled
-(P78 in MW x 0.01: pu on 100 MVA, the operating point removed as the emulator's own inputs
-remove it); the applied add-on input comes from its channel when the stream has one.
+one sample. The signal is a channel (an analog such as P78 or a case's P, a phasor's
+magnitude, STATION/FREQ) or a declared signal read from the stations (``locate``):
+``angle:A-B`` the voltage angle of station BUSA less BUSB's (rad, wrapped to (-pi, pi]),
+``f:A`` station BUSA's FREQ and ``f:A-B`` the difference of two, in pu of the nominal
+frequency (Hz / 60). The add-on's input is the signal's change since the first data frame,
+scaled (``--pdc-scale``: P78 in MW x 0.01, pu on 100 MVA, the default; an angle or a frequency
+in pu wants 1), the operating point removed as the emulator's own inputs remove it; the
+applied add-on input comes from its channel when the stream has one.
 
 A sample becomes a measurement ``Frame`` whose sequence is ``ANSWERS_BY_STAMP`` | the data
 frame's timestamp: the control answers that frame by its time (``bridge.wire``), and the
@@ -13,6 +18,7 @@ emulator accounts it against its own sample of that instant. Frames that cannot 
 value) are counted by reason and skipped.
 """
 
+import cmath
 import contextlib
 import math
 import socket
@@ -93,9 +99,80 @@ def _magnitude(i: int, j: int, blocks: tuple[Measured, ...]) -> float:
     return abs(blocks[i].phasors[j])
 
 
+def _phase(i: int, j: int, blocks: tuple[Measured, ...]) -> float:
+    return cmath.phase(blocks[i].phasors[j])
+
+
+def _freq_pu(i: int, nominal_hz: float, blocks: tuple[Measured, ...]) -> float:
+    return blocks[i].freq_hz / nominal_hz
+
+
+def _difference(a: Reader, b: Reader, blocks: tuple[Measured, ...]) -> float:
+    return a(blocks) - b(blocks)
+
+
+def _angle_difference(a: Reader, b: Reader, blocks: tuple[Measured, ...]) -> float:
+    """a - b wrapped to (-pi, pi], as the emulator's ``angle:A-B`` signal."""
+    return math.pi - (math.pi - (a(blocks) - b(blocks))) % (2 * math.pi)
+
+
+BUS_SIGNALS = ("angle", "f", "p")
+"""The declared signals' kinds (``emulator.signals``) a name may take as ``KIND:...``."""
+
+
+def _channels(config: Config) -> list[str]:
+    """Every name ``locate`` takes as a channel, for its errors."""
+    return [n for b in config.blocks for n in (*b.channel_names(), f"{b.station}/FREQ",
+                                                f"{b.station}/ROCOF")]
+
+
+def _station(config: Config, bus: str, name: str) -> int:
+    """The block of the station at ``bus`` (its name is, or ends in, ``BUSn``)."""
+    for i, block in enumerate(config.blocks):
+        if block.station.split()[-1:] == [f"BUS{bus}"]:
+            return i
+    raise KeyError(f"no station BUS{bus} for {name!r} in the stream (stations "
+                   f"{[b.station for b in config.blocks]}); it has {_channels(config)}")
+
+
+def _bus_reader(config: Config, kind: str, bus: str, name: str) -> Reader:
+    """Station ``BUSbus``'s voltage angle (its phasor V<bus>) or frequency (pu)."""
+    i = _station(config, bus, name)
+    block = config.blocks[i]
+    if kind == "f":
+        return partial(_freq_pu, i, block.nominal_hz)
+    names = [p.name for p in block.phasors]
+    if f"V{bus}" not in names:
+        raise KeyError(f"station {block.station} has no voltage V{bus} for {name!r}; the "
+                       f"stream has {_channels(config)}")
+    return partial(_phase, i, names.index(f"V{bus}"))
+
+
+def _declared(config: Config, name: str) -> Reader:
+    """A declared signal's reader: ``angle:A-B`` (rad, wrapped), ``f:A`` or ``f:A-B`` (pu of
+    the nominal frequency), buses by number (the stations' BUSn)."""
+    kind, _, rest = name.partition(":")
+    if kind == "p":
+        raise KeyError(f"{name!r}: a C37.118 stream carries a branch's power only as its UPFC "
+                       f"line's analog (P on a case's stream, P78 on the Kundur plant's): "
+                       f"name that; the stream has {_channels(config)}")
+    buses = rest.split("-")
+    counted = len(buses) == 2 or (kind == "f" and len(buses) == 1)
+    if not (counted and all(b.isdigit() for b in buses)):
+        raise KeyError(f"{name!r}: give angle:A-B, f:A or f:A-B, buses by number; the stream "
+                       f"has {_channels(config)}")
+    first, *other = (_bus_reader(config, kind, bus, name) for bus in buses)
+    if not other:
+        return first
+    return partial(_angle_difference if kind == "angle" else _difference, first, other[0])
+
+
 def locate(config: Config, name: str) -> Reader:
-    """The reader of channel ``name``: an analog, a phasor (its magnitude) or STATION/FREQ,
-    STATION/ROCOF. KeyError naming the channels there are."""
+    """The reader of channel ``name``: an analog, a phasor (its magnitude), STATION/FREQ,
+    STATION/ROCOF, or a declared signal (``_declared``: angle:A-B, f:A, f:A-B). KeyError
+    naming the channels there are."""
+    if name.partition(":")[0] in BUS_SIGNALS and ":" in name:
+        return _declared(config, name)
     station, _, quantity = name.rpartition("/")
     for i, block in enumerate(config.blocks):
         if station == block.station and quantity in ("FREQ", "ROCOF"):
@@ -106,9 +183,7 @@ def locate(config: Config, name: str) -> Reader:
             names = [p.name for p in block.phasors]
             if name in names:
                 return partial(_magnitude, i, names.index(name))
-    there = [n for b in config.blocks for n in (*b.channel_names(), f"{b.station}/FREQ",
-                                                 f"{b.station}/ROCOF")]
-    raise KeyError(f"no channel {name!r} in the stream; it has {there}")
+    raise KeyError(f"no channel {name!r} in the stream; it has {_channels(config)}")
 
 
 @dataclass

@@ -118,7 +118,8 @@ def add_pmu_arguments(command: argparse.ArgumentParser) -> None:
     command.add_argument("--pmu-rate", type=int, choices=(10, 25, 50), default=50,
                          help="data frames per second (50)")
     command.add_argument("--pmu-idcode", type=int, default=1,
-                         help="the stream's IDCODE (1; its two PMU blocks take the next two)")
+                         help="the stream's IDCODE (1; its PMU blocks take the next ones: "
+                              "the Kundur plant's two, a case's one per station)")
     command.add_argument("--pmu-epoch", type=float, metavar="UNIX_S",
                          help="the timestamp of plant time 0 (default: the UTC instant the "
                               "run starts)")
@@ -132,10 +133,12 @@ def add_pdc_arguments(command: argparse.ArgumentParser) -> None:
                               + PMU_AUTH_NOTE)
     command.add_argument("--pdc-signal", default="P78", metavar="NAME",
                          help="the add-on's input: an analog or phasor channel (its "
-                              "magnitude), or STATION/FREQ, STATION/ROCOF (P78)")
+                              "magnitude), STATION/FREQ, STATION/ROCOF, or a case's declared "
+                              "signal from its stations, buses by number: angle:A-B (rad), "
+                              "f:A, f:A-B (pu of 60 Hz) (P78; a case's UPFC line: P)")
     command.add_argument("--pdc-scale", type=float, default=0.01,
                          help="the input is (signal - its first value) x this (0.01: MW to "
-                              "pu on 100 MVA)")
+                              "pu on 100 MVA; angle: and f: signals want 1)")
     command.add_argument("--pdc-applied", default="UADD", metavar="NAME",
                          help="the channel of the add-on input the plant applied (UADD; when "
                               "the stream has none, the law's own last output)")
