@@ -171,7 +171,8 @@ def locate(config: Config, name: str) -> Reader:
     """The reader of channel ``name``: an analog, a phasor (its magnitude), STATION/FREQ,
     STATION/ROCOF, or a declared signal (``_declared``: angle:A-B, f:A, f:A-B). KeyError
     naming the channels there are."""
-    if name.partition(":")[0] in BUS_SIGNALS and ":" in name:
+    kind, declared, _ = name.partition(":")
+    if declared and kind in BUS_SIGNALS:
         return _declared(config, name)
     station, _, quantity = name.rpartition("/")
     for i, block in enumerate(config.blocks):
@@ -183,7 +184,8 @@ def locate(config: Config, name: str) -> Reader:
             names = [p.name for p in block.phasors]
             if name in names:
                 return partial(_magnitude, i, names.index(name))
-    raise KeyError(f"no channel {name!r} in the stream; it has {_channels(config)}")
+    raise KeyError(f"no channel {name!r} in the stream; it has {_channels(config)}, and "
+                   f"angle:A-B, f:A, f:A-B of its BUSn stations")
 
 
 @dataclass
