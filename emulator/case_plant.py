@@ -159,6 +159,12 @@ class CasePlant:
         node, the signal's and the ``observe`` buses)."""
         return self._present()[1]
 
+    def line_power(self) -> complex:
+        """The UPFC line's complex power (pu) at its series node at the present state and
+        input (a PMU's current there is conj(S / V))."""
+        alg = self._present()[0]
+        return complex(alg[dyn.A_PLINE], alg[dyn.A_QLINE])
+
     def _angles(self) -> list[float]:
         voltages = self._present()[1]
         return [cmath.phase(voltages[i]) for i in self._ports] if self.signal.kind == "f" \
