@@ -223,3 +223,18 @@ def test_the_kundur_plant_refuses_upfc_flags(tmp_path):
                               run_id="x", session=SessionOptions())
     with pytest.raises(ValueError, match="take --case CASE"):
         build_plant(options)
+
+
+def test_run_points_the_pdc_at_the_declared_signal():
+    pdc = "tcp/127.0.0.1:4712"
+    _, controller = child_flags(_run_args(case="kundur-full", upfc="7-8-1", signal="angle:7-9",
+                                          controller="pi+pod", pmu=pdc, pdc=pdc), None)
+    flags = dict(zip(controller, controller[1:], strict=False))
+    assert flags["--pdc-signal"] == "angle:7-9" and float(flags["--pdc-scale"]) == 1.0
+    _, controller = child_flags(_run_args(case="kundur-full", upfc="7-8-1",
+                                          controller="pi+pod", pmu=pdc, pdc=pdc), None)
+    flags = dict(zip(controller, controller[1:], strict=False))
+    assert flags["--pdc-signal"] == "P" and "--pdc-scale" not in flags  # its default, 0.01
+    with pytest.raises(ValueError, match="its stream carries no p:8-9-1"):
+        child_flags(_run_args(case="kundur-full", upfc="7-8-1", signal="p:8-9-1",
+                              controller="pi+pod", pmu=pdc, pdc=pdc), None)

@@ -125,18 +125,23 @@ def add_pmu_arguments(command: argparse.ArgumentParser) -> None:
                               "run starts)")
 
 
+PDC_DEFAULT = "P78"
+PDC_SCALE_DEFAULT = 0.01
+
+
 def add_pdc_arguments(command: argparse.ArgumentParser) -> None:
     """The controller's PDC input (``controller.pdc``): controller, run."""
     command.add_argument("--pdc", metavar="tcp/HOST:PORT",
                          help="sample on the data frames of an IEEE C37.118.2 PMU/PDC "
                               "instead of the emulator's measurement frames. "
                               + PMU_AUTH_NOTE)
-    command.add_argument("--pdc-signal", default="P78", metavar="NAME",
+    command.add_argument("--pdc-signal", default=PDC_DEFAULT, metavar="NAME",
                          help="the add-on's input: an analog or phasor channel (its "
                               "magnitude), STATION/FREQ, STATION/ROCOF, or a case's declared "
                               "signal from its stations, buses by number: angle:A-B (rad), "
-                              "f:A, f:A-B (pu of 60 Hz) (P78; a case's UPFC line: P)")
-    command.add_argument("--pdc-scale", type=float, default=0.01,
+                              "f:A, f:A-B (pu of 60 Hz) (P78; run --case: the case's "
+                              "--signal, its UPFC line's as P)")
+    command.add_argument("--pdc-scale", type=float, default=PDC_SCALE_DEFAULT,
                          help="the input is (signal - its first value) x this (0.01: MW to "
                               "pu on 100 MVA; angle: and f: signals want 1)")
     command.add_argument("--pdc-applied", default="UADD", metavar="NAME",

@@ -13,6 +13,8 @@ from bridge.wire import ADDON_VARIANTS, WITHOUT_ADDON
 from tools.cli import controller as controller_command
 from tools.cli import emulator as emulator_command
 from tools.cli.arguments import (
+    PDC_DEFAULT,
+    PDC_SCALE_DEFAULT,
     add_addon_arguments,
     add_ambient_arguments,
     add_case_argument,
@@ -21,6 +23,7 @@ from tools.cli.arguments import (
     add_pdc_arguments,
     add_pmu_arguments,
     add_realtime_arguments,
+    case_upfc,
     controller_setting,
     forward,
     non_negative_float,
@@ -99,6 +102,8 @@ def child_flags(args: argparse.Namespace, viewer: str | None) -> tuple[list[str]
         raise ValueError(f"--case {args.case}: the controller process runs a law there "
                          "(--law, pi+LAW); the self-tuning add-ons are made for the Kundur "
                          "plant's UPFC")
+    if args.case not in (None, KUNDUR_UPFC) and args.pdc and args.pdc_signal == PDC_DEFAULT:
+        _pdc_follows_the_signal(args)
     # a law is the add-on of pi: the plant takes its input as it takes pi+st's
     plant = setting if setting in ADDON_VARIANTS else PLANT_WITH_ADDON
     addon = ["--addon", setting] if setting in ADDON_VARIANTS else \
@@ -109,6 +114,28 @@ def child_flags(args: argparse.Namespace, viewer: str | None) -> tuple[list[str]
     controller = [*forward(args, _child_parser(controller_command), _SET_BY_RUN), *both,
                   *addon, *(["--cpu", "1"] if args.pin else []), *udp_controller]
     return emulator, controller
+
+
+def _pdc_follows_the_signal(args: argparse.Namespace) -> None:
+    """On a case, the PDC reads the declared signal from the stream unless told otherwise:
+    an angle or frequency signal as itself (scale 1), the UPFC line's power as its analog P
+    (MW, the scale 0.01 as for P78)."""
+    from emulator.case import load_case
+    from emulator.signals import parse_signal
+
+    case = load_case(args.case)
+    upfc = case_upfc(args, case)
+    signal = parse_signal(args.signal or (f"p:{upfc}" if upfc else "coi"), case)
+    if signal.kind in ("angle", "f"):
+        args.pdc_signal = f"{signal.kind}:" + "-".join(str(b) for b in signal.buses)
+        if args.pdc_scale == PDC_SCALE_DEFAULT:
+            args.pdc_scale = 1.0
+    elif signal.kind == "p" and signal.branch == upfc:
+        args.pdc_signal = "P"
+    else:
+        raise ValueError(f"--pdc on case {case.name}: its stream carries no {signal.text} "
+                         "(the PDC reads angle:A-B, f:A, f:A-B or the UPFC line's P); give "
+                         "--signal or --pdc-signal")
 
 
 def _udp_ports(args: argparse.Namespace) -> tuple[list[str], list[str]]:
