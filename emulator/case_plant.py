@@ -88,6 +88,9 @@ class CasePlant:
         self._omega_rows = self.grid.omega_rows
         inertia = self.grid.machine_params[:, machine.M]
         self._weights = inertia / inertia.sum()
+        self._deviations = np.zeros(inertia.size)
+        self._rate = declared.kind == "f"
+        """A frequency signal needs the angles of the step before."""
         topologies = self.grid.topologies(self.events)
         self._changes = [(round(topology[0] / dt), self.grid.z_matrix(*topology[1:]),
                           topology[2]) for topology in topologies]
@@ -115,7 +118,8 @@ class CasePlant:
         self._z = self.grid.z_matrix()
         self._open: tuple[str, ...] = ()
         self._previous: list[float] | None = None
-        self._now: tuple[int, float] | None = None
+        self._now_k, self._now_u = -1, 0.0
+        """The step and input ``_present``'s arrays hold the outputs of."""
         self._switch()
 
     def _switch(self) -> None:
@@ -125,7 +129,8 @@ class CasePlant:
             self._next += 1
 
     def step(self) -> None:
-        self._previous = self._angles()
+        if self._rate:
+            self._previous = self._angles()
         rk4_step(self.x, self.dt, self._tables, self._z, self.u, self._work, self._cwork,
                  self._alg)
         self._k += 1
@@ -143,14 +148,13 @@ class CasePlant:
     def _present(self) -> tuple[np.ndarray, np.ndarray]:
         """The outputs and the ports' voltages at the present state and input (computed
         once per step and input)."""
-        key = (self._k, self.u)
         work, cwork, alg = self._scratch
-        if self._now != key:
+        if self._now_k != self._k or self._now_u != self.u:
             evaluate(self.x, self._dx, *self._tables, self._z, self.u, cwork, work[5:], alg)
             n = self._voltages.size
             self._voltages.real = work[5, :n]
             self._voltages.imag = work[6, :n]
-            self._now = key
+            self._now_k, self._now_u = self._k, self.u
         return alg, self._voltages
 
     def port_voltages(self) -> np.ndarray:
@@ -167,8 +171,7 @@ class CasePlant:
 
     def _angles(self) -> list[float]:
         voltages = self._present()[1]
-        return [cmath.phase(voltages[i]) for i in self._ports] if self.signal.kind == "f" \
-            else []
+        return [cmath.phase(voltages[i]) for i in self._ports]
 
     def signal_at(self, x: np.ndarray, u: float = 0.0) -> float:
         """The declared signal at (x, u) on the intact network, for linearisation; for a
@@ -201,15 +204,20 @@ class CasePlant:
         return float(rates[0] - rates[1]) if len(rates) == 2 else float(rates[0])
 
     def measurement(self) -> np.ndarray:
-        speeds = self.x[self._omega_rows]
-        values = [float(self._weights @ (speeds - 1.0)), *speeds]
+        n = self._omega_rows.size
+        values = np.empty(n + 1 + self._extra)
+        speeds = values[1:n + 1]
+        np.take(self.x, self._omega_rows, out=speeds)
+        np.subtract(speeds, 1.0, out=self._deviations)
+        values[0] = self._weights @ self._deviations
         if self._extra:
             alg, voltages = self._present()
-            values.append(self._signal(self.x, alg, voltages, self._open))
+            values[n + 1] = self._signal(self.x, alg, voltages, self._open)
             if self.grid.has_upfc:
-                values += [alg[dyn.A_PLINE], alg[dyn.A_MSE],
-                           self.x[self.x.size - dyn.N_UPFC + dyn.U_VDC]]
-        return np.array(values)
+                values[n + 2] = alg[dyn.A_PLINE]
+                values[n + 3] = alg[dyn.A_MSE]
+                values[n + 4] = self.x[self.x.size - dyn.N_UPFC + dyn.U_VDC]
+        return values
 
     def controller_inputs(self, measured: np.ndarray | None = None) -> tuple[float, float, float]:
         """(the declared signal's deviation from its operating point, its reference 0, the

@@ -238,3 +238,13 @@ def test_run_points_the_pdc_at_the_declared_signal():
     with pytest.raises(ValueError, match="its stream carries no p:8-9-1"):
         child_flags(_run_args(case="kundur-full", upfc="7-8-1", signal="p:8-9-1",
                               controller="pi+pod", pmu=pdc, pdc=pdc), None)
+
+
+def test_the_self_tuning_add_on_runs_on_a_cases_upfc_from_no_model():
+    emulator, controller = child_flags(_run_args(case="kundur-full", upfc="7-8-1",
+                                                 controller="pi+st"), None)
+    assert controller[controller.index("--law") + 1] == "st"
+    assert emulator[emulator.index("--controller") + 1] == "pi+st"
+    with pytest.raises(ValueError, match="the other add-ons' models are the Kundur"):
+        child_flags(_run_args(case="kundur-full", upfc="7-8-1", controller="pi+st-fixed"),
+                    None)

@@ -98,11 +98,10 @@ def child_flags(args: argparse.Namespace, viewer: str | None) -> tuple[list[str]
     if setting in WITHOUT_ADDON and law is None and args.law_file is None:
         raise ValueError(f"--controller {setting}: the controller process needs an add-on "
                          f"({', '.join(ADDON_VARIANTS)}) or a law (pi+LAW, --law)")
-    if args.case not in (None, KUNDUR_UPFC) and law is None and args.law_file is None:
-        raise ValueError(f"--case {args.case}: the controller process runs a law there "
-                         "(--law, pi+LAW); the self-tuning add-ons are made for the Kundur "
-                         "plant's UPFC")
-    if args.case not in (None, KUNDUR_UPFC) and args.pdc and args.pdc_signal == PDC_DEFAULT:
+    on_a_case = args.case not in (None, KUNDUR_UPFC)
+    if on_a_case and law is None and args.law_file is None:
+        setting, law = _case_addon(args, setting)
+    if on_a_case and args.pdc and args.pdc_signal == PDC_DEFAULT:
         _pdc_follows_the_signal(args)
     # a law is the add-on of pi: the plant takes its input as it takes pi+st's
     plant = setting if setting in ADDON_VARIANTS else PLANT_WITH_ADDON
@@ -114,6 +113,19 @@ def child_flags(args: argparse.Namespace, viewer: str | None) -> tuple[list[str]
     controller = [*forward(args, _child_parser(controller_command), _SET_BY_RUN), *both,
                   *addon, *(["--cpu", "1"] if args.pin else []), *udp_controller]
     return emulator, controller
+
+
+def _case_addon(args: argparse.Namespace, setting: str) -> tuple[str, str]:
+    """(setting, law) of an add-on on a case: pi+st is the self-tuning add-on from no model
+    (the ``st`` law: it commissions itself on the case's UPFC and signal); the other
+    variants' models and profiles are the Kundur plant's."""
+    from emulator.case import load_case
+
+    if setting == "pi+st" and case_upfc(args, load_case(args.case)):
+        return "pi", "st"
+    raise ValueError(f"--case {args.case}: the controller process runs a law there (--law, "
+                     "pi+LAW), or pi+st (the self-tuning add-on from no model) on a case's "
+                     "UPFC (--upfc BRANCH); the other add-ons' models are the Kundur plant's")
 
 
 def _pdc_follows_the_signal(args: argparse.Namespace) -> None:
