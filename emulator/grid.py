@@ -519,7 +519,7 @@ def _build(case: Case, upfc_branch: str = "", model: UpfcModel | None = None,
     if not tables["machine"][0]:
         raise GridModelError(f"case {case.name} has no machine with a dynamic model")
     ports = list(gen_buses)
-    upfc_record = absent()
+    upfc_record = absent(UpfcModel())[0]
     if upfc_branch:
         assert model is not None
         k = net.index(upfc_bus)

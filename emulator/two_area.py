@@ -32,7 +32,7 @@ from emulator.power_flow import PowerFlowError, PowerFlowResult, solve_power_flo
 from emulator.upfc import (
     SOFT_GAINS,
     UpfcModel,
-    hardware,
+    absent,
     upfc_injection,
     upfc_parameters,
     upfc_powers,
@@ -323,10 +323,7 @@ class TwoAreaPlant:
         """The UPFC's parameter record and initial state; without a UPFC, only its hardware
         constants (``dynamics.UpfcParams``)."""
         if not self.has_upfc:
-            x0 = np.zeros(dyn.N_UPFC)
-            x0[dyn.U_VDC] = 1.0
-            return make_record(dyn.UPFC_PARAMS, dict.fromkeys(dyn.UPFC_PARAMS.names or (), 0.0)
-                               | hardware(self.upfc)), x0
+            return absent(self.upfc)
         _, s_line, _ = upfc_powers(self.power_flow, self.upfc, 7, SERIES_NODE, KUNDUR_LINE)
         return upfc_parameters(self.upfc, self.power_flow.bus_voltage(7), s_line, p_se,
                                self.setting != "none")

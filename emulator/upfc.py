@@ -179,11 +179,13 @@ def hardware(u: UpfcModel) -> dict[str, float]:
             "t_meas": u.t_meas}
 
 
-def absent() -> np.ndarray:
-    """The record of no UPFC: every loop, reference and limit 0, k_se and k_sh kept (the
-    series law is still evaluated)."""
+def absent(u: UpfcModel) -> tuple[np.ndarray, np.ndarray]:
+    """The record and states of no UPFC: every loop, reference and limit 0, ``u``'s hardware
+    constants kept (the series law is still evaluated), v_dc 1."""
+    x0 = np.zeros(dyn.N_UPFC)
+    x0[dyn.U_VDC] = 1.0
     return make_record(dyn.UPFC_PARAMS,
-                       dict.fromkeys(dyn.UPFC_PARAMS.names or (), 0.0) | hardware(UpfcModel()))
+                       dict.fromkeys(dyn.UPFC_PARAMS.names or (), 0.0) | hardware(u)), x0
 
 
 PER_RATING = ("x_se", "x_sh", "kp_p", "ki_p", "kp_q", "ki_q", "kp_v", "ki_v")
@@ -210,8 +212,8 @@ def kundur_tie_flow() -> complex:
     """The Kundur plant's circuit 7-8a flow at the series node at Condition I (pu), the
     tie Table IV's gains were tuned on: the reference ``scaled_to_branch`` scales from."""
     from emulator.scenarios import CONDITIONS
-    from emulator.two_area import operating_point  # it imports this module
+    from emulator.two_area import KUNDUR_LINE, operating_point  # it imports this module
 
     u = UpfcModel()
     pf, _ = operating_point(CONDITIONS["I"], u)
-    return upfc_powers(pf, u, 7, SERIES_NODE, "L13_8a")[1]
+    return upfc_powers(pf, u, 7, SERIES_NODE, KUNDUR_LINE)[1]

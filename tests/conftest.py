@@ -91,6 +91,16 @@ def lockstep_equals_batch(tmp_path: Path, spec: str, params: dict[str, float],
     assert np.abs(batch.column("delta_m_se")).max() > acts_above, "the law acted"
 
 
+def run_args(**given):
+    """``upfc-hil run``'s parsed flags (its defaults) with ``given`` set."""
+    from tools.cli import build_parser
+
+    args = build_parser().parse_args(["run"])
+    for key, value in given.items():
+        setattr(args, key, value)
+    return args
+
+
 def _ipv6_loopback() -> bool:
     """Whether this machine can bind ::1 (some containers have no IPv6 at all)."""
     if not socket.has_ipv6:

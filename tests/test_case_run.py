@@ -6,6 +6,7 @@ from argparse import Namespace
 
 import numpy as np
 import pytest
+from conftest import run_args
 
 from bridge.run_folder import read_trajectory
 from bridge.session import SessionOptions
@@ -76,7 +77,7 @@ def test_y_is_the_centre_of_inertia_speed_deviation(case, scenario_file):
 
 def test_lockstep_on_a_case_equals_the_batch_run_bit_for_bit(tmp_path, case, scenario_file):
     out = tmp_path / "run"
-    emulator, controller = child_flags(_run_args(case="kundur-full", controller="pi+pod"), None)
+    emulator, controller = child_flags(run_args(case="kundur-full", controller="pi+pod"), None)
     assert run_pair(str(scenario_file), 2.0, out, "lockstep", emulator, controller) == 0
     trajectory = read_trajectory(out)
     plant = CasePlant(case, 1e-3, load_case_scenario(str(scenario_file), case))
@@ -90,21 +91,11 @@ def test_lockstep_on_a_case_equals_the_batch_run_bit_for_bit(tmp_path, case, sce
     assert stats["last_output"]["name"] == "COI speed deviation (pu)"
 
 
-def _run_args(**given) -> Namespace:
-    """``upfc-hil run``'s parsed flags with ``given`` set."""
-    from tools.cli import build_parser
-
-    parser = build_parser()
-    args = parser.parse_args(["run"])
-    for key, value in given.items():
-        setattr(args, key, value)
-    return args
-
 
 def test_a_case_runs_a_law_not_the_kundur_add_on():
     with pytest.raises(ValueError, match="runs a law there"):
-        child_flags(_run_args(case="ieee14"), None)
-    emulator, _ = child_flags(_run_args(case="kundur-upfc"), None)  # the Kundur plant: pi+st
+        child_flags(run_args(case="ieee14"), None)
+    emulator, _ = child_flags(run_args(case="kundur-upfc"), None)  # the Kundur plant: pi+st
     assert "--case" in emulator
 
 

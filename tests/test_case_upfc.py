@@ -3,12 +3,13 @@ input by name (``emulator.signals``) and the POD tuned on a case: the grid kerne
 Kundur plant's, a signal is what the power flow says, the eigenvalues are what the time
 domain shows, and lockstep equals the batch loop."""
 
+import itertools
 import json
-from argparse import Namespace
 from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import run_args
 
 from bridge.run_folder import read_trajectory
 from emulator import dynamics as dyn
@@ -187,14 +188,6 @@ def test_the_pod_tuned_on_the_68_bus_case_damps_as_its_eigenvalues_say():
                                                                   abs=0.01)
 
 
-def _run_args(**given) -> Namespace:
-    from tools.cli import build_parser
-
-    args = build_parser().parse_args(["run"])
-    for key, value in given.items():
-        setattr(args, key, value)
-    return args
-
 
 def test_lockstep_with_a_upfc_on_a_case_equals_the_batch_loop(tmp_path):
     scenario = {"name": "bus8", "duration_s": 2.0, "events": [
@@ -203,7 +196,7 @@ def test_lockstep_with_a_upfc_on_a_case_equals_the_batch_loop(tmp_path):
     path.write_text(json.dumps(scenario))
     out = tmp_path / "run"
     emulator, controller = child_flags(
-        _run_args(case="kundur-full", upfc="7-8-1", signal="angle:7-9", controller="pi+pod"),
+        run_args(case="kundur-full", upfc="7-8-1", signal="angle:7-9", controller="pi+pod"),
         None)
     assert run_pair(str(path), 2.0, out, "lockstep", emulator, controller) == 0
     trajectory = read_trajectory(out)
@@ -227,24 +220,24 @@ def test_the_kundur_plant_refuses_upfc_flags(tmp_path):
 
 def test_run_points_the_pdc_at_the_declared_signal():
     pdc = "tcp/127.0.0.1:4712"
-    _, controller = child_flags(_run_args(case="kundur-full", upfc="7-8-1", signal="angle:7-9",
+    _, controller = child_flags(run_args(case="kundur-full", upfc="7-8-1", signal="angle:7-9",
                                           controller="pi+pod", pmu=pdc, pdc=pdc), None)
-    flags = dict(zip(controller, controller[1:], strict=False))
+    flags = dict(itertools.pairwise(controller))
     assert flags["--pdc-signal"] == "angle:7-9" and float(flags["--pdc-scale"]) == 1.0
-    _, controller = child_flags(_run_args(case="kundur-full", upfc="7-8-1",
+    _, controller = child_flags(run_args(case="kundur-full", upfc="7-8-1",
                                           controller="pi+pod", pmu=pdc, pdc=pdc), None)
-    flags = dict(zip(controller, controller[1:], strict=False))
+    flags = dict(itertools.pairwise(controller))
     assert flags["--pdc-signal"] == "P" and "--pdc-scale" not in flags  # its default, 0.01
     with pytest.raises(ValueError, match="its stream carries no p:8-9-1"):
-        child_flags(_run_args(case="kundur-full", upfc="7-8-1", signal="p:8-9-1",
+        child_flags(run_args(case="kundur-full", upfc="7-8-1", signal="p:8-9-1",
                               controller="pi+pod", pmu=pdc, pdc=pdc), None)
 
 
 def test_the_self_tuning_add_on_runs_on_a_cases_upfc_from_no_model():
-    emulator, controller = child_flags(_run_args(case="kundur-full", upfc="7-8-1",
+    emulator, controller = child_flags(run_args(case="kundur-full", upfc="7-8-1",
                                                  controller="pi+st"), None)
     assert controller[controller.index("--law") + 1] == "st"
     assert emulator[emulator.index("--controller") + 1] == "pi+st"
     with pytest.raises(ValueError, match="the other add-ons' models are the Kundur"):
-        child_flags(_run_args(case="kundur-full", upfc="7-8-1", controller="pi+st-fixed"),
+        child_flags(run_args(case="kundur-full", upfc="7-8-1", controller="pi+st-fixed"),
                     None)

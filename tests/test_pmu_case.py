@@ -6,12 +6,12 @@ over the stream sees the plant's declared signal."""
 import json
 import math
 import time
-from argparse import Namespace
 from pathlib import Path
 
 import numpy as np
 import pytest
 import tshark_synphasor
+from conftest import run_args
 
 from bridge import c37118
 from bridge.run_folder import read_trajectory
@@ -182,14 +182,6 @@ def test_a_case_without_a_bus_to_stand_at_refuses_the_pmu(full):
     assert "case kundur-full (UPFC on 7-8-1, signal coi)" in port.server.header
 
 
-def _run_args(**given) -> Namespace:
-    from tools.cli import build_parser
-
-    args = build_parser().parse_args(["run"])
-    for key, value in given.items():
-        setattr(args, key, value)
-    return args
-
 
 def test_a_controller_fed_over_the_pdc_sees_the_cases_declared_signal(tmp_path):
     """``run --case kundur-full --upfc 7-8-1 --signal angle:7-9 --pmu --pdc`` in lockstep,
@@ -198,7 +190,7 @@ def test_a_controller_fed_over_the_pdc_sees_the_cases_declared_signal(tmp_path):
     path = tmp_path / "fault.json"
     path.write_text(json.dumps({**FAULT, "duration_s": 2.0}))
     port = free_port()
-    emulator, controller = child_flags(_run_args(
+    emulator, controller = child_flags(run_args(
         case="kundur-full", upfc="7-8-1", signal="angle:7-9", controller="pi",
         law=f"{FAULTY_LAW}:make", law_param=[f"k={GAIN}"], pmu=f"tcp/127.0.0.1:{port}",
         pdc=f"tcp/127.0.0.1:{port}", pdc_signal="angle:7-9", pdc_scale=1.0), None)
