@@ -119,6 +119,8 @@ class CasePlant:
         self._open: tuple[str, ...] = ()
         self._previous: list[float] | None = None
         self._now_k, self._now_u = -1, 0.0
+        self._measured: np.ndarray = np.zeros(0)
+        self._measured_k, self._measured_u = -1, 0.0
         """The step and input ``_present``'s arrays hold the outputs of."""
         self._switch()
 
@@ -204,6 +206,10 @@ class CasePlant:
         return float(rates[0] - rates[1]) if len(rates) == 2 else float(rates[0])
 
     def measurement(self) -> np.ndarray:
+        """The measurement at the present state and input, computed once per step and input
+        (the emulator asks for it to record and to publish); read-only."""
+        if self._measured_k == self._k and self._measured_u == self.u:
+            return self._measured
         n = self._omega_rows.size
         values = np.empty(n + 1 + self._extra)
         speeds = values[1:n + 1]
@@ -217,6 +223,8 @@ class CasePlant:
                 values[n + 2] = alg[dyn.A_PLINE]
                 values[n + 3] = alg[dyn.A_MSE]
                 values[n + 4] = self.x[self.x.size - dyn.N_UPFC + dyn.U_VDC]
+        values.flags.writeable = False
+        self._measured, self._measured_k, self._measured_u = values, self._k, self.u
         return values
 
     def controller_inputs(self, measured: np.ndarray | None = None) -> tuple[float, float, float]:

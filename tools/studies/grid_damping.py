@@ -55,9 +55,9 @@ class CaseLoop:
 class CaseLoopResult:
     spec: CaseLoop
     t: np.ndarray
-    """The end of each step."""
+    """The start of each step, the instant its row is measured at."""
     data: np.ndarray
-    """Every measurement at each step's end (``names``)."""
+    """Every measurement at each step's start (``names``), as ``Plant.run`` records it."""
     names: tuple[str, ...]
     operating_value: float
     """The declared signal at the operating point."""
@@ -107,7 +107,7 @@ def run_case_loop(spec: CaseLoop, plant: CasePlant | None = None) -> CaseLoopRes
     started = time.perf_counter()
     loop.run(n)
     wall = time.perf_counter() - started
-    result = CaseLoopResult(spec, (np.arange(n) + 1) * spec.dt, out, names,
+    result = CaseLoopResult(spec, np.arange(n) * spec.dt, out, names,
                             plant.operating_value, wall_s=wall)
     result.ringdown = ringdown(result.t, result.signal, plant)
     return result
