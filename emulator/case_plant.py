@@ -9,9 +9,9 @@ With a UPFC on one of its branches (``upfc``, ``emulator.upfc``) the add-on inpu
 comes over the wire is its series modulation's delta m_se, as on the Kundur plant; without one
 it is held and recorded but acts on nothing. The controller's input ``y`` is the declared
 signal's deviation from its operating point (``emulator.signals``: default the UPFC branch's
-power, or the centre-of-inertia speed deviation without a UPFC). The measurement is that
-deviation of the centre of inertia, every machine's speed (pu), then the declared signal and,
-with a UPFC, its line's power, m_se and v_dc.
+power, or the centre-of-inertia speed deviation without a UPFC). The measurement is the
+centre-of-inertia speed deviation and every machine's speed (pu), then, with a declared
+signal or a UPFC, the signal's value and, with a UPFC, its line's power, m_se and v_dc.
 """
 
 import cmath

@@ -146,8 +146,8 @@ class GridPlant:
     def from_case(cls, case: Case, upfc: str = "", model: UpfcModel | None = None,
                   controls_on: bool = True, observe: Iterable[int | str] = ()) -> "GridPlant":
         """The case as a plant; ``upfc``: a branch to put the UPFC on (its series converter
-        at the from end) with ``model``'s constants and gains (default: ``UpfcModel``'s, the
-        series loops' gains scaled to the branch's flow, ``emulator.upfc.scaled_to_branch``),
+        at the from end) with ``model``'s constants and gains (default: Table IV's UPFC rated
+        to the branch's flow, ``emulator.upfc.scaled_to_branch``),
         its PI loops acting (``controls_on``) or held; ``observe``: buses whose voltages the
         kernel solves for besides (a signal's)."""
         return _build(case, upfc, model, controls_on, tuple(observe))
@@ -700,7 +700,9 @@ def rk4_step(x: np.ndarray, dt: float, tables: Tables, z: np.ndarray, u: float,
     work arrays as ``GridPlant.workspace`` (``alg``: the outputs' scratch, N_ALG; the
     outputs at a state are ``GridPlant.outputs``')."""
     n = x.shape[0]
-    k1, k2, k3, k4, xs, v_parts = work[0], work[1], work[2], work[3], work[4], work[5:]
+    # the state's own length: a UPFC's states are the last of the vector evaluate is given
+    k1, k2, k3, k4, xs = work[0, :n], work[1, :n], work[2, :n], work[3, :n], work[4, :n]
+    v_parts = work[5:]
     evaluate(x, k1, *tables, z, u, cwork, v_parts, alg)
     for i in range(n):
         xs[i] = x[i] + 0.5 * dt * k1[i]
