@@ -331,12 +331,15 @@ def add_case_argument(parser: argparse.ArgumentParser) -> None:
     add_upfc_arguments(parser)
 
 
-def add_upfc_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--upfc BRANCH`` and ``--signal NAME`` on a case (``emulator.signals``)."""
+def add_upfc_arguments(parser: argparse.ArgumentParser, signal: bool = True) -> None:
+    """``--upfc BRANCH`` and (``signal``: for a command with a controller's input)
+    ``--signal NAME`` on a case (``emulator.signals``)."""
     parser.add_argument("--upfc", metavar="BRANCH",
                         help="with --case: put the UPFC on this branch (its series converter "
-                             "at the from end; default: the case file's upfc_branch), its PI "
-                             "gains Table IV's scaled to the branch's flow")
+                             "at the from end; default: the case file's upfc_branch): Table "
+                             "IV's UPFC rated to the branch's flow")
+    if not signal:
+        return
     parser.add_argument("--signal", metavar="NAME",
                         help="with --case: the controller's input, coi, p:BRANCH, "
                              "angle:BUS-BUS, f:BUS or f:BUS-BUS (default: p of the UPFC's "

@@ -21,7 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a shipped case (upfc-hil case list) or a case file instead: its "
                              "machines, exciters and governors from the model library (default "
                              "kundur-upfc: the plant of the condition given)")
-    add_upfc_arguments(parser)
+    add_upfc_arguments(parser, signal=False)
     parser.add_argument("--controller", choices=WITHOUT_ADDON, default="pi",
                         help="none, pi (Table IV's gains) or pi-soft (the earlier gains)")
     parser.add_argument("--json", action="store_true", help="print the modes as JSON")

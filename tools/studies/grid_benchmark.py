@@ -20,6 +20,7 @@ import numpy as np
 
 from controller.pod import PodParams, load_params, pod_state_space, save_params
 from tools.analysis.closed_loop import (
+    INTER_AREA_MAX_HZ,
     closed_loop,
     damping_ratio,
     delayed_plant,
@@ -102,16 +103,16 @@ def run_row(spec: CaseLoop) -> dict:
 
 def eigen_rows(case: str, upfc: str, signal: str | None, pod: PodParams, scale: float,
                tuned_hz: float, delay_s: float = 0.0) -> list[dict]:
-    """The inter-area modes (below 1 Hz) at one operating point: under pi, and with the POD
-    closed at Ts (with ``delay_s`` added to its control), each followed to its nearest
-    closed-loop eigenvalue; ``tuned_for`` marks the one nearest ``tuned_hz``, the mode the POD
-    was tuned for at the nominal point."""
+    """The inter-area modes (below ``INTER_AREA_MAX_HZ``) at one operating point: under pi,
+    and with the POD closed at Ts (with ``delay_s`` added to its control), each followed to
+    its nearest closed-loop eigenvalue; ``tuned_for`` marks the one nearest ``tuned_hz``, the
+    mode the POD was tuned for at the nominal point."""
     lin = linearise_case(case, upfc, signal, load_scale=scale)
-    nearest = min((m for m in lin["modes"] if m.freq_hz < 1.0),
-                  key=lambda m: abs(m.freq_hz - tuned_hz))
+    below = [m for m in lin["modes"] if m.freq_hz < INTER_AREA_MAX_HZ]
+    nearest = min(below, key=lambda m: abs(m.freq_hz - tuned_hz))
     z = closed_loop(lin, delayed_plant(lin, pod.ts, delay_s), pod_state_space(pod))
     rows = []
-    for mode in (m for m in lin["modes"] if m.freq_hz < 1.0):
+    for mode in below:
         s = inter_area(z, {**lin, "mode": mode}, pod.ts)
         rows.append({"load_scale": scale, "delay_s": delay_s, "freq_hz": mode.freq_hz,
                      "pi_damping_ratio": mode.damping_ratio,
@@ -209,9 +210,10 @@ class CaseDelayMargin:
 def case_delay_margin(out: Path, case: str, upfc: str, signal: str | None, pod_file: Path,
                       delays: Sequence[float], checks: Sequence[float] = (0.05, 0.15),
                       engine: EngineSpec = EMBEDDED) -> CaseDelayMargin:
-    """The wide-area loop's delay margin by the eigenvalues over ``delays``, and batch runs
-    of the small-signal pulse at the ``checks`` delays (their ringdowns against the
-    eigenvalues); writes delay-margin.json and delay-margin.md."""
+    """The wide-area loop's delay margin by the eigenvalues over ``delays``, and on the 68-bus
+    case batch runs of its table's small-signal pulse at the ``checks`` delays (their
+    ringdowns against the eigenvalues; another case has no such disturbance here and is
+    judged by the eigenvalues alone); writes delay-margin.json and delay-margin.md."""
     out.mkdir(parents=True, exist_ok=True)
     pod = load_params(pod_file)
     lin = linearise_case(case, upfc, signal)
@@ -225,10 +227,9 @@ def case_delay_margin(out: Path, case: str, upfc: str, signal: str | None, pod_f
         rows.append({"delay_s": float(d), "freq_hz": s.imag / (2 * math.pi),
                      "damping_ratio": damping_ratio(s), "max_abs_z": radius,
                      "stable": radius <= max(1.0, own) + 1e-6})
-    holding = [r for r in rows if r["stable"] and r["damping_ratio"] > pi]
     margin = None
     for r in rows:
-        if r not in holding:
+        if not (r["stable"] and r["damping_ratio"] > pi):
             break
         margin = r["delay_s"]
     pulse = _scenario("pulse-41", IEEE68_DISTURBANCES["pulse-41"], 0.0, 30.0) \

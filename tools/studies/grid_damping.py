@@ -19,15 +19,15 @@ from controller.laws import guarded
 from emulator.case import load_case, scaled_case
 from emulator.case_plant import CasePlant
 from emulator.scenarios import parse_case_scenario
+from tools.analysis.closed_loop import INTER_AREA_MAX_HZ
 from tools.analysis.ringdown import RingdownError, analyse, dominant_mode
 from tools.drivers.stepping import ClosedLoop
 
-CASE_SETTINGS = ("none", "pi", "pi+pod")
-"""The settings a case's benchmark runs: the UPFC's injections held, its PI loops, the PI
-loops with the POD as the add-on (any ``pi+LAW`` runs too)."""
 RINGDOWN_AFTER_S = 1.0
 """The ringdown window opens this long after the last event's end (the first swing out)."""
-INTER_AREA_BAND_HZ = (0.1, 1.0)
+INTER_AREA_HZ = (0.1, INTER_AREA_MAX_HZ)
+"""Where the ringdown looks for the inter-area mode: the electromechanical band's low end to
+the inter-area modes' upper bound (``closed_loop.INTER_AREA_MAX_HZ``)."""
 
 
 @dataclass(frozen=True)
@@ -119,7 +119,7 @@ def ringdown(t: np.ndarray, y: np.ndarray, plant: CasePlant) -> dict:
     edges = [e.end_s if e.end_s < t[-1] else e.start_s for e in plant.events]
     start = max(edges, default=0.0) + RINGDOWN_AFTER_S
     try:
-        mode = dominant_mode(analyse(t, y, start=start), *INTER_AREA_BAND_HZ)
+        mode = dominant_mode(analyse(t, y, start=start), *INTER_AREA_HZ)
     except RingdownError as exc:
         return {"error": str(exc), "window_s": [start, float(t[-1])]}
     return {"freq_hz": mode.freq_hz, "damping_ratio": mode.damping_ratio,
